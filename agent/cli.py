@@ -12,13 +12,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Train a Q-network on a world; writes episodes.csv, checkpoints, model.pt and "
                                    "training_curve.png into --out. Ctrl-C checkpoints and stops; --resume continues.")
     t.add_argument("--algo", choices=["dqn", "ddqn"], help="algorithm (required unless --resume)")
-    t.add_argument("--world", help="shipped world name or YAML path (required unless --resume)")
+    t.add_argument("--world", help="shipped world name or YAML path (required unless --resume or --preset general, "
+                                   "which trains in generated arenas)")
     t.add_argument("--episodes", type=int, help="episodes to train (default: the preset's for the world; "
                                                 "with --resume: a new, larger total)")
     t.add_argument("--seed", type=int, default=1, help="seed of the run (default 1)")
-    t.add_argument("--preset", choices=["fast", "paper", "released"], default="fast",
+    t.add_argument("--preset", choices=["fast", "paper", "released", "general"], default="fast",
                    help="fast: the tuned default; paper: the paper's setup; released: the released code's network "
-                        "and task rules (default fast)")
+                        "and task rules; general: generated arenas with the realistic, randomised sensor and "
+                        "actuation models, for arenas the policy never saw (default fast)")
     t.add_argument("--out", required=True, metavar="DIR", help="run directory, e.g. runs/ddqn_stage2")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -13,6 +13,7 @@ from agent.config import preset_config
 
 
 def train_command(args: argparse.Namespace) -> int:
+    from agent.config import GENERATED
     from agent.metrics import read_metrics
     from agent.plots import plot_training
     from agent.train import METRICS, load_run_config, train
@@ -28,12 +29,15 @@ def train_command(args: argparse.Namespace) -> int:
         if args.episodes is not None:
             config = replace(config, episodes=args.episodes)
     else:
-        if not (args.algo and args.world):
-            raise ValueError("--algo and --world are required (unless --resume)")
-        config = preset_config(args.preset, algo=args.algo, world=args.world, episodes=args.episodes,
-                               seed=args.seed)
-        command = ["arena", "train", "--algo", config.algo, "--world", args.world, "--episodes",
-                   str(config.episodes), "--seed", str(config.seed), "--preset", config.preset, "--out", str(out)]
+        world = args.world or (GENERATED if args.preset == "general" else None)
+        if not (args.algo and world):
+            raise ValueError("--algo and --world are required (unless --resume, or --preset general)")
+        if args.preset == "general" and world != GENERATED:
+            raise ValueError(f"--preset general trains in generated arenas; leave out --world (got {world!r})")
+        config = preset_config(args.preset, algo=args.algo, world=world, episodes=args.episodes, seed=args.seed)
+        command = ["arena", "train", "--algo", config.algo, *(["--world", world] if world != GENERATED else []),
+                   "--episodes", str(config.episodes), "--seed", str(config.seed), "--preset", config.preset,
+                   "--out", str(out)]
         config = replace(config, command=shlex.join(command))
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     shutdown = Shutdown()  # Ctrl-C / SIGTERM: finish the step, checkpoint, stop

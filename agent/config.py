@@ -14,6 +14,12 @@ starts its next episode where it stands, with a new goal, as in the released cod
 collision or a timeout sends it back to the spawn). Off, every episode starts at the spawn like the
 evaluation does; with the fast preset's short budget that gave the more direct paths to the evaluation goals
 (on: 100 % success on stage 1 but twice the path length).
+
+* ``general``: for arenas the policy never saw. ``world = "generated"``: episodes in procedurally generated
+  arenas (``sim.procgen``, a fresh arena every few hundred steps, random starts and headings), the realistic
+  LDS-01 and actuation models (``sim.lidar``, ``sim.kinematics``) randomised per episode (latency 0-0.2 s,
+  range noise x0.5-2, dropout 0-10 %, motor noise x0.5-2); the fast preset's learner with a bigger replay
+  and a slower epsilon decay for the longer run.
 """
 
 from __future__ import annotations
@@ -25,10 +31,13 @@ from agent.exploration import EpsilonSchedule
 from agent.learner import LearnerConfig
 from agent.networks import NETWORKS, NetworkSpec
 
-PRESETS = ("fast", "paper", "released")
+PRESETS = ("fast", "paper", "released", "general")
+GENERATED = "generated"  # the world name that means "procedurally generated arenas"
+SENSOR_MODELS = ("ideal", "realistic")
 
 PAPER_EPISODES = {"stage1": 3000, "stage2": 5000, "stage3": 5000}
 FAST_EPISODES = {"stage1": 4000, "stage2": 5000, "stage3": 5000}
+GENERAL_EPISODES = 30000
 
 
 @dataclass(frozen=True)
@@ -48,12 +57,16 @@ class TrainConfig:
     learning_starts: int = 64              # transitions in replay before the first update
     transitions_per_update: int = 1        # env transitions collected per gradient update
     continue_after_goal: bool = False      # after an arrival, drive on from there to a new goal (see below)
+    sensors: str = "ideal"                 # lidar and actuation models: "ideal" (the paper's) or "realistic"
+    randomise: bool = False                # draw the sensor and actuation parameters per episode
     checkpoint_every_s: float = 120.0      # wall-clock seconds between checkpoints
     command: str = ""                      # the command line that started the run (for the model file)
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
             raise ValueError(f"unknown preset {self.preset!r}: expected one of {', '.join(PRESETS)}")
+        if self.sensors not in SENSOR_MODELS:
+            raise ValueError(f"unknown sensor models {self.sensors!r}: expected one of {', '.join(SENSOR_MODELS)}")
         if self.task not in ("paper", "released"):
             raise ValueError(f"unknown task rules {self.task!r}: expected 'paper' or 'released'")
         for name in ("episodes", "n_envs", "batch_size", "replay_size", "transitions_per_update"):
@@ -76,8 +89,14 @@ class TrainConfig:
         data["epsilon"] = EpsilonSchedule(**data["epsilon"])
         return cls(**data)
 
+    @property
+    def generated(self) -> bool:
+        return self.world == GENERATED
+
 
 def default_episodes(preset: str, world: str) -> int:
+    if preset == "general":
+        return GENERAL_EPISODES
     table = FAST_EPISODES if preset == "fast" else PAPER_EPISODES
     return table.get(world, max(table.values()))
 
@@ -95,9 +114,13 @@ def preset_config(preset: str, *, algo: str, world: str, episodes: int | None = 
         return paper
     if preset == "released":
         return replace(paper, network=NETWORKS["released"], task="released")
-    return replace(
+    fast = replace(
         paper, n_envs=32, continue_after_goal=False, batch_size=128, transitions_per_update=8,
         learning_starts=5_000, replay_size=300_000,
         learner=LearnerConfig(algo=algo, lr=2.5e-4, lr_final=5e-5, grad_clip=10.0, target_update=250),
         epsilon=EpsilonSchedule(start=1.0, end=0.05, decay=0.995),
     )
+    if preset == "fast":
+        return fast
+    return replace(fast, world=GENERATED, sensors="realistic", randomise=True, replay_size=500_000,
+                   epsilon=EpsilonSchedule(start=1.0, end=0.05, decay=0.9995))

@@ -66,7 +66,7 @@ class Progress:
 class Trainer:
     def __init__(self, config: TrainConfig, out: Path) -> None:
         self.config, self.out = config, Path(out)
-        self.world = load_world(config.world)
+        self.world = None if config.generated else load_world(config.world)
         self.task = task_config(config.task)
         self.learner = Learner(config.network, config.learner, seed=config.seed)
         self.replay = ReplayBuffer(config.replay_size, config.network.obs_size, seed=config.seed)
@@ -100,7 +100,7 @@ class Trainer:
         from arena import __version__
 
         c = self.config
-        return {"algorithm": c.algo, "world": self.world.name, "observation": observation_spec(),
+        return {"algorithm": c.algo, "world": c.world if c.generated else self.world.name, "sensors": c.sensors, "observation": observation_spec(),
                 "actions": action_spec(self.task), "network": c.network.to_dict(), "task": c.task,
                 "training": {"command": c.command, "seed": c.seed, "preset": c.preset,
                              "episodes": self.progress.episodes, "env_steps": self.progress.env_steps,
@@ -111,7 +111,7 @@ class Trainer:
     def run(self, stop: Callable[[], bool] = lambda: False, progress_bar: bool = True) -> Progress:
         c, p = self.config, self.progress
         metrics = MetricsLog(self.out / METRICS, keep=p.episodes)
-        env = BatchedNavEnv(self.world, n_envs=c.n_envs, task=self.task, seed=env_seed(c.seed, p.segment))
+        env = make_env(c, self.world, self.task, env_seed(c.seed, p.segment))
         bar = _bar(c.episodes, p.episodes, progress_bar)
         running = _RunningEpisodes(c.n_envs)
         obs = env.reset()
@@ -132,8 +132,10 @@ class Trainer:
                 losses, updates_due = self._learn(updates_due)
                 running.step(reward, losses)
 
-                for i in np.flatnonzero(terminated | truncated)[: c.episodes - p.episodes]:
+                for i in np.flatnonzero(terminated | truncated):
                     ret, steps, loss = running.finish(i)
+                    if not info["outcome"][i] or p.episodes >= c.episodes:
+                        continue  # interrupted by an arena change (generated worlds), or past the budget
                     outcome = OUTCOMES[int(info["outcome"][i])]
                     p.wall_s = wall0 + time.monotonic() - started
                     metrics.write(EpisodeRecord(p.episodes, ret, outcome, steps, epsilon, loss, p.env_steps,
@@ -176,6 +178,24 @@ class Trainer:
         self.progress.wall_s = wall0 + time.monotonic() - started
         metrics.flush()
         self.save_checkpoint()
+
+
+def make_env(config: TrainConfig, world, task: TaskConfig, seed: int):
+    """The training env a config asks for: one world, or rotating generated arenas; ideal or realistic
+    sensor and actuation models."""
+    from sim.arena_rotation import RotatingArenas
+    from sim.kinematics import Realism
+    from sim.lidar import LidarModel
+    from sim.vec_env import Randomisation
+
+    realistic = config.sensors == "realistic"
+    lidar = LidarModel.realistic() if realistic else LidarModel.ideal()
+    realism = Realism.realistic() if realistic else Realism()
+    randomisation = Randomisation() if config.randomise else None
+    if config.generated:
+        return RotatingArenas(config.n_envs, task, seed, lidar=lidar, realism=realism, randomisation=randomisation)
+    return BatchedNavEnv(world, n_envs=config.n_envs, task=task, seed=seed, lidar=lidar, realism=realism,
+                         randomisation=randomisation)
 
 
 class _RunningEpisodes:

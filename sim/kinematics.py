@@ -2,8 +2,16 @@
 
 Within a step the commanded (v, w) is constant, so the robot drives an arc of curvature w / v. The chord
 form used here, x' = x + v dt sinc(w dt / 2) cos(yaw + w dt / 2), is the closed-form solution and stays
-exact as w -> 0 (straight line), with no branch. Optional realism (all off by default) shapes the
-command before it is applied: acceleration limits, per-wheel speed saturation, motor noise.
+exact as w -> 0 (straight line), with no branch. Optional realism (all off in :class:`Realism`, on in
+:meth:`Realism.realistic`) shapes the command before it is applied, as the Burger's OpenCR firmware and
+motors do:
+
+* the firmware clamps the command to 0.22 m/s and 2.84 rad/s (the Burger's limits), then each wheel's speed
+  on its own to the wheels' top speed (0.22 m/s), which does *not* keep the curvature: the paper's 0.15 m/s
+  with 1.5 rad/s asks 0.27 m/s of the outer wheel, so the robot drives 0.125 m/s at 1.19 rad/s instead
+  (a 0.105 m turning radius instead of 0.100 m);
+* acceleration limits, command latency (the command in force for the first ``latency`` seconds of a step is
+  the previous one), motor noise.
 """
 
 from __future__ import annotations
@@ -15,13 +23,17 @@ import numpy as np
 ROBOT_RADIUS = 0.105  # m, the Burger's footprint as a disk
 WHEEL_SEPARATION = 0.160  # m
 MAX_WHEEL_SPEED = 0.22  # m/s, the Burger's top wheel speed
+MAX_LINEAR = 0.22  # m/s, the firmware's clamp on the commanded linear velocity (Burger)
+MAX_ANGULAR = 2.84  # rad/s, the firmware's clamp on the commanded angular velocity (Burger)
 
 
 @dataclass(frozen=True)
 class Realism:
     """Departures from the ideal unicycle; each switch is off by default (the paper's simulator)."""
 
-    wheel_saturation: bool = False
+    wheel_saturation: bool = False  # the firmware's command clamp, then each wheel's
+    max_linear: float = MAX_LINEAR
+    max_angular: float = MAX_ANGULAR
     max_wheel_speed: float = MAX_WHEEL_SPEED
     wheel_separation: float = WHEEL_SEPARATION
     acceleration_limit: bool = False
@@ -30,14 +42,28 @@ class Realism:
     motor_noise: bool = False
     linear_noise: float = 0.01  # m/s, std of Gaussian noise on the applied v
     angular_noise: float = 0.05  # rad/s, std on the applied w
+    latency: float = 0.0  # s from a command's arrival to its taking effect (at most one step)
 
     def __post_init__(self):
-        for name in ("max_wheel_speed", "wheel_separation", "max_linear_accel", "max_angular_accel"):
+        if not 0 <= self.latency <= 1.0:
+            raise ValueError(f"Realism.latency must be in [0, 1] s, got {self.latency}")
+        for name in ("max_linear", "max_angular", "max_wheel_speed", "wheel_separation", "max_linear_accel", "max_angular_accel"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"Realism.{name} must be positive, got {getattr(self, name)}")
         for name in ("linear_noise", "angular_noise"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"Realism.{name} must be >= 0, got {getattr(self, name)}")
+
+    @classmethod
+    def realistic(cls, latency: float = 0.05) -> "Realism":
+        """The real Burger as far as it is modelled: firmware clamping, acceleration limits, motor noise and
+        a command latency (0.05 s: Zenoh bridge, DDS and the OpenCR's serial link; 0-0.2 s in the robustness
+        benchmark)."""
+        return cls(wheel_saturation=True, acceleration_limit=True, motor_noise=True, latency=latency)
+
+    @property
+    def is_ideal(self) -> bool:
+        return self == Realism()
 
 
 def integrate(poses: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.ndarray:
@@ -84,6 +110,7 @@ class Drive:
             v = self.velocity[:, 0] + np.clip(v - self.velocity[:, 0], -dv, dv)
             w = self.velocity[:, 1] + np.clip(w - self.velocity[:, 1], -dw, dw)
         if r.wheel_saturation:
+            v, w = np.clip(v, -r.max_linear, r.max_linear), np.clip(w, -r.max_angular, r.max_angular)
             half = w * (r.wheel_separation / 2)
             right = np.clip(v + half, -r.max_wheel_speed, r.max_wheel_speed)
             left = np.clip(v - half, -r.max_wheel_speed, r.max_wheel_speed)

@@ -86,12 +86,15 @@ def in_bounds(world: "World", xy: np.ndarray) -> np.ndarray:
     return inside[:, 0] & inside[:, 1]
 
 
-def judge(task: TaskConfig, clearance: np.ndarray, obs: np.ndarray, inside: np.ndarray, steps: np.ndarray):
+def judge(task: TaskConfig, clearance: np.ndarray, obs: np.ndarray, inside: np.ndarray, steps: np.ndarray,
+          nearest: np.ndarray | None = None):
     """``(outcome (N,) int8, reward (N,) float32, terminated (N,), truncated (N,))`` of a step, from the
-    clearance after it, the observation it produced, whether the robot is still inside the bounds and the
-    episode step count. A collision wins over an arrival on the same step; an arrival on the last step is
-    a success, not a timeout."""
-    collision = np.minimum(clearance, obs[:, :-2].min(axis=1)) < task.collision_distance
+    clearance after it, the observation it produced, whether the robot is still inside the bounds, the
+    episode step count and ``nearest``, the smallest real return among the observed beams (default: the
+    observation's smallest range). A collision wins over an arrival on the same step; an arrival on the
+    last step is a success, not a timeout."""
+    nearest = obs[:, :-2].min(axis=1) if nearest is None else nearest
+    collision = np.minimum(clearance, nearest) < task.collision_distance
     collision |= ~inside
     success = obs[:, -1] < task.goal_radius
     success &= ~collision

@@ -10,10 +10,29 @@ from __future__ import annotations
 
 import numpy as np
 
+from dataclasses import dataclass
+
+from domain.scan import observation_ranges, valid_returns
 from sim.kinematics import Drive, Realism, integrate
-from sim.lidar import LDS01, OBSERVED_BEAMS, LidarModel
-from sim.task import GoalSampler, TaskConfig, in_bounds, judge, observe
+from sim.lidar import LDS01, OBSERVED_BEAMS, LidarModel, sense
+from sim.task import MIN_GOAL_DISTANCE, GoalSampler, TaskConfig, in_bounds, judge, observe
 from sim.world import World, load_world
+
+
+@dataclass(frozen=True)
+class Randomisation:
+    """Per-episode ranges (uniform) that each copy's sensor and actuation are drawn from, around the
+    realistic models (domain randomisation, the ``general`` training preset)."""
+
+    latency: tuple[float, float] = (0.0, 0.2)  # s, command latency
+    range_noise: tuple[float, float] = (0.5, 2.0)  # x the lidar model's range noise
+    dropout: tuple[float, float] = (0.0, 0.10)  # base dropout probability per beam
+    motor_noise: tuple[float, float] = (0.5, 2.0)  # x the motor noise
+
+    def draw(self, rng: np.random.Generator) -> np.ndarray:
+        """One episode's (latency, range noise scale, dropout, motor noise scale)."""
+        low, high = zip(self.latency, self.range_noise, self.dropout, self.motor_noise)
+        return rng.uniform(low, high)
 
 
 class BatchedNavEnv:
@@ -29,6 +48,8 @@ class BatchedNavEnv:
         eval_mode: bool = False,
         jitter: tuple[float, float] = (0.05, 0.1),
         lidar: LidarModel = LDS01,
+        randomisation: Randomisation | None = None,
+        random_starts: bool = False,
     ):
         if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
             raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
@@ -43,10 +64,17 @@ class BatchedNavEnv:
         self.jitter = (float(jitter[0]), float(jitter[1]))
         self._obstacles = self.world.obstacles
         self._offsets = LDS01.offsets(OBSERVED_BEAMS)  # the observation's beams are fixed by design
+        self._lags = lidar.beam_lags(OBSERVED_BEAMS)
         self._angular = np.asarray(self.task.actions)
-        self._sampler = GoalSampler(self.world)
+        self.random_starts = random_starts
+        self._sampler = GoalSampler(self.world, min_start_distance=0.0 if random_starts else MIN_GOAL_DISTANCE)
         self._drive = Drive(self.n_envs, self.realism, self.task.dt)
-        self._lidar_channels = len(OBSERVED_BEAMS) if lidar.noise_sigma > 0 else 0
+        self._lidar_width = len(OBSERVED_BEAMS) * lidar.noise_channels
+        self._lidar_channels = self._lidar_width  # normals per copy for one observation's ranges
+        self.randomisation = randomisation
+        # per copy: (latency s, range noise scale, dropout, motor noise scale), redrawn per episode when randomised
+        self._params = np.tile([self.realism.latency, 1.0, lidar.dropout, 1.0], (self.n_envs, 1))
+        self._velocity = np.zeros((self.n_envs, 2))  # applied (v, w) of the last step (for latency)
         self._poses = np.zeros((self.n_envs, 3))
         self._goals = np.zeros((self.n_envs, 2))
         self._steps = np.zeros(self.n_envs, dtype=np.int64)
@@ -66,7 +94,7 @@ class BatchedNavEnv:
         streams = [np.random.SeedSequence(self._seed + i).spawn(3) for i in range(self.n_envs)]
         self._episode_rngs = [np.random.default_rng(s[0]) for s in streams]
         self._goal_streams = [self._sampler.stream(np.random.default_rng(s[1])) for s in streams]
-        width = self._lidar_channels + self._drive.noise_channels
+        width = self._lidar_width + self._drive.noise_channels
         self._step_noise = _BlockNoise([np.random.default_rng(s[2]) for s in streams], width)
         self._episodes = np.zeros(self.n_envs, dtype=np.int64)
 
@@ -110,21 +138,57 @@ class BatchedNavEnv:
         noise = np.empty((n, self._lidar_channels), dtype=np.float32)
         for j, i in enumerate(rows):
             rng = self._episode_rngs[i]
-            starts[j] = self._start_pose(rng) if poses is None else poses[j]
-            targets[j] = self._next_goal(i) if goals is None else goals[j]
+            starts[j] = self._start_pose(rng, i) if poses is None else poses[j]
+            targets[j] = self._next_goal(i, starts[j]) if goals is None else goals[j]
             if self._lidar_channels:
                 noise[j] = rng.standard_normal(self._lidar_channels, dtype=np.float32)
+            if self.randomisation is not None:
+                self._params[i] = self.randomisation.draw(rng)
         self._poses[rows], self._goals[rows] = starts, targets
         self._episodes[rows] += 1
         self._steps[rows] = 0
+        self._velocity[rows] = 0.0
         self._drive.stop(rows)
-        if poses is None and not self._jittered:  # every start is the spawn: its exact ranges are known
-            distances = np.broadcast_to(self._spawn_distances, (n, len(self._offsets)))
-        else:
-            distances = self._obstacles.cast(starts[:, :2], starts[:, 2], self._offsets)
-        return observe(self.lidar.measure(distances, noise if self._lidar_channels else None), starts, targets)
+        if self.lidar.is_ideal:
+            if poses is None and not self._jittered and not self.random_starts:  # every start is the spawn
+                distances = np.broadcast_to(self._spawn_distances, (n, len(self._offsets)))
+            else:
+                distances = self._obstacles.cast(starts[:, :2], starts[:, 2], self._offsets)
+            published = self.lidar.measure(distances, self._lidar_noise(noise, rows))
+        else:  # at rest: every beam from the start pose
+            published = sense(self._obstacles, starts, self.lidar, OBSERVED_BEAMS, self._lidar_noise(noise, rows),
+                              self._dropout(rows))
+        return observe(self._observed(published), starts, targets)
 
-    def _start_pose(self, rng: np.random.Generator) -> np.ndarray:
+    def _lidar_noise(self, flat: np.ndarray, rows) -> np.ndarray | None:
+        """Per-beam normals (n, 24, channels), range noise scaled per copy; None without lidar noise."""
+        if not self._lidar_channels:
+            return None
+        noise = flat.reshape(len(flat), len(OBSERVED_BEAMS), self.lidar.noise_channels)
+        if self.randomisation is not None and (self.lidar.noise_sigma > 0 or self.lidar.noise_fraction > 0):
+            noise = noise.copy()
+            noise[..., 0] *= self._params[rows, 1, None].astype(np.float32)
+        return noise
+
+    def _dropout(self, rows) -> np.ndarray | None:
+        return None if self.randomisation is None else self._params[rows, 2, None]
+
+    def _observed(self, published: np.ndarray) -> np.ndarray:
+        """The policy's ranges from the 24 published beams (domain.scan, as the live agent does)."""
+        lidar = self.lidar
+        return observation_ranges(published, 0.0, float(self._offsets[1]), lidar.range_min, lidar.range_max)
+
+    def _nearest_return(self, published: np.ndarray) -> np.ndarray:
+        """The smallest real return of each copy's beams (the ideal model's readings all count)."""
+        if self.lidar.is_ideal:
+            return published.min(axis=1)
+        ok = valid_returns(published, self.lidar.range_min, self.lidar.range_max)
+        return np.where(ok, published, np.inf).min(axis=1)
+
+    def _start_pose(self, rng: np.random.Generator, i: int) -> np.ndarray:
+        if self.random_starts:  # anywhere free, any heading
+            x, y = next(self._goal_streams[i])
+            return np.array([x, y, rng.uniform(-np.pi, np.pi)])
         s = self.world.spawn
         pose = np.array([s.x, s.y, s.yaw])
         if self.eval_mode:
@@ -132,13 +196,16 @@ class BatchedNavEnv:
             pose += rng.uniform([-dp, -dp, -dyaw], [dp, dp, dyaw])
         return pose
 
-    def _next_goal(self, i: int) -> np.ndarray:
+    def _next_goal(self, i: int, start: np.ndarray) -> np.ndarray:
         """A pinned goal; else in evaluation the next evaluation goal, cycling from the copy's seed; else
-        the copy's next training goal."""
+        the copy's next training goal (at least MIN_GOAL_DISTANCE from a random start)."""
         if self._pinned_goals is not None:
             return self._pinned_goals[i]
         if not self.eval_mode:
-            return next(self._goal_streams[i])
+            goal = next(self._goal_streams[i])
+            while self.random_starts and np.hypot(*(goal - start[:2])) < MIN_GOAL_DISTANCE:
+                goal = next(self._goal_streams[i])
+            return goal
         goals = self.world.evaluation_goals
         return np.asarray(goals[(self._seed + i + self._episodes[i]) % len(goals)], dtype=float)
 
@@ -150,20 +217,50 @@ class BatchedNavEnv:
         ``outcome`` (N,) int8 (:class:`sim.task.Outcome`), ``pose`` (N, 3) where the step left each robot."""
         actions = self._check_actions(actions)
         noise = self._step_noise.next()
-        motor = noise[:, self._lidar_channels :] if self.realism.motor_noise else None
+        motor = noise[:, self._lidar_width :] if self.realism.motor_noise else None
+        if motor is not None and self.randomisation is not None:
+            motor = motor * self._params[:, 3, None].astype(np.float32)
         v, w = self._drive.apply(self.task.linear_speed, self._angular[actions], motor)
-        self._poses = integrate(self._poses, v, w, self.task.dt)
+        v = np.broadcast_to(v, (self.n_envs,))
+        latency = self._params[:, 0]
+        if self.realism.latency or self.randomisation is not None:  # the previous command, then this one
+            before = self._poses
+            self._poses = integrate(before, self._velocity[:, 0], self._velocity[:, 1], np.minimum(latency, self.task.dt))
+            self._poses = integrate(self._poses, v, w, np.maximum(self.task.dt - latency, 0.0))
+        else:
+            self._poses = integrate(self._poses, v, w, self.task.dt)
         self._steps += 1
         poses = self._poses
-        clear, distances = self._obstacles.sense(poses[:, :2], poses[:, 2], self._offsets)
-        ranges = self.lidar.measure(distances, noise[:, : self._lidar_channels] if self._lidar_channels else None)
-        obs = observe(ranges, poses, self._goals)
-        outcome, reward, terminated, truncated = judge(self.task, clear, obs, in_bounds(self.world, poses), self._steps)
+        lidar_noise = self._lidar_noise(noise[:, : self._lidar_width], slice(None))
+        if self.lidar.is_ideal:
+            clear, distances = self._obstacles.sense(poses[:, :2], poses[:, 2], self._offsets)
+            published = self.lidar.measure(distances, lidar_noise)
+        else:
+            clear = self._obstacles.clearance(poses[:, :2])
+            beam_poses = self._sweep(poses, v, w, latency) if self.lidar.sweep_time > 0 else poses
+            published = sense(self._obstacles, beam_poses, self.lidar, OBSERVED_BEAMS, lidar_noise,
+                              self._dropout(slice(None)))
+        self._velocity[:, 0], self._velocity[:, 1] = v, w
+        obs = observe(self._observed(published), poses, self._goals)
+        outcome, reward, terminated, truncated = judge(self.task, clear, obs, in_bounds(self.world, poses), self._steps,
+                                                       self._nearest_return(published))
         info = {"final_obs": obs.copy(), "outcome": outcome, "pose": poses.copy()}
         ended = np.flatnonzero(outcome)
         if len(ended):
             obs[ended] = self._start_episodes(ended)
         return obs, reward, terminated, truncated, info
+
+    def _sweep(self, poses: np.ndarray, v: np.ndarray, w: np.ndarray, latency: np.ndarray) -> np.ndarray:
+        """Robot poses (N, 24, 3) at each observed beam's measurement time: back along this step's arc for
+        the part of the sweep after the command took effect, then along the previous command's."""
+        recent = np.maximum(self.task.dt - latency, 0.0)[:, None]  # s this step's command was in force
+        lags = np.broadcast_to(self._lags, (self.n_envs, len(self._lags)))
+        near = np.minimum(lags, recent)
+        out = integrate(poses[:, None, :], -v[:, None] * near, -w[:, None] * near, 1.0)
+        older = lags - near
+        if older.any():
+            out = integrate(out, -self._velocity[:, 0, None] * older, -self._velocity[:, 1, None] * older, 1.0)
+        return out
 
     def _check_actions(self, actions) -> np.ndarray:
         actions = np.asarray(actions)

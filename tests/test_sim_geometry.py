@@ -205,7 +205,7 @@ def test_no_return_reads_range_max_and_noise_has_sigma():
     lidar = LidarModel()
     rng = np.random.default_rng(1)
     distances = np.r_[np.full(50000, 1.0), np.full(10, 4.0), np.full(10, np.inf), [0.0]].astype(np.float32)
-    ranges = lidar.measure(distances, rng.standard_normal(distances.shape, dtype=np.float32))
+    ranges = lidar.measure(distances, rng.standard_normal(distances.shape + (1,), dtype=np.float32))
     assert np.all(ranges[50000:50020] == 3.5)
     assert np.std(ranges[:50000]) == pytest.approx(0.01, rel=0.03)
     assert np.mean(ranges[:50000]) == pytest.approx(1, abs=2e-4)

@@ -1,0 +1,162 @@
+"""Procedurally generated arenas: the worlds the ``general`` preset trains in, and the held-out test set.
+
+An arena is a rectangle with sides of 3-5 m (non-square), 0-8 obstacles (cylinders of radius 0.08-0.30 m,
+boxes, slanted walls), a random spawn and four evaluation goals near the corners. A generated world is kept
+only when every point with the goals' clearance (0.3 m) lies in one connected piece of the space the robot
+fits through (clearance >= ROBOT_RADIUS + 0.05 m on a 5 cm grid): then a free path joins any start to any
+goal. Generation is deterministic for its seed sequence; training worlds draw from ``(TRAINING, run seed,
+k)`` and the committed held-out worlds from ``(HELD_OUT, i)``, so the two can never coincide.
+
+``arena worlds generate --out DIR --count 20`` writes a held-out set; the committed one lies in
+``sim/worlds/held_out/``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy import ndimage
+
+from sim.kinematics import ROBOT_RADIUS
+from sim.world import WORLDS_DIR, World, load_world, parse_world
+
+TRAINING, HELD_OUT = 1, 2  # first word of each seed sequence
+HELD_OUT_DIR = WORLDS_DIR / "held_out"
+SIDE = (3.0, 5.0)  # m
+MAX_OBSTACLES = 8
+CYLINDER_RADIUS = (0.08, 0.30)  # m
+GOAL_CLEARANCE = 0.3  # m, as the shipped worlds' training_goals.clearance
+PASSAGE = ROBOT_RADIUS + 0.05  # m: clearance the robot needs to drive through a gap
+GRID = 0.05  # m
+MARKER_CLEARANCE = 0.15  # m: no obstacle over a floor marker (0.15 m tags, 0.2 m from the walls)
+WALL = 0.15  # m, outer wall thickness
+CORNER_INSET = (0.45, 0.8)  # m from each wall, where the evaluation goals sit
+
+
+def generate(seed: "int | tuple[int, ...] | np.random.SeedSequence", name: str | None = None) -> World:
+    """A valid random arena for ``seed`` (retries inside the seed's own stream until one is connected)."""
+    seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    rng = np.random.default_rng(seq)
+    label = name or "arena-" + "-".join(str(e) for e in np.atleast_1d(seq.entropy))
+    for _ in range(200):
+        world = _attempt(rng, label)
+        if world is not None:
+            return world
+    raise RuntimeError(f"{label}: no connected arena in 200 attempts")  # pragma: no cover - never seen
+
+
+def training_world(run_seed: int, k: int) -> World:
+    return generate(np.random.SeedSequence([TRAINING, run_seed, k]), name=f"train-{run_seed}-{k}")
+
+
+def held_out_world(i: int) -> World:
+    return generate(np.random.SeedSequence([HELD_OUT, i]), name=f"held-out-{i:02d}")
+
+
+def held_out_paths() -> list[Path]:
+    """The committed held-out worlds, in order."""
+    return sorted(HELD_OUT_DIR.glob("*.yaml"))
+
+
+def world_set(name: str) -> list[World]:
+    """``held-out``: the committed held-out worlds plus stage1-4; ``stages``: stage1-3; else one world name
+    or path (comma-separated for several)."""
+    if name == "held-out":
+        return [load_world(p) for p in held_out_paths()] + [load_world(f"stage{i}") for i in range(1, 5)]
+    if name == "stages":
+        return [load_world(f"stage{i}") for i in range(1, 4)]
+    return [load_world(part) for part in name.split(",") if part]
+
+
+def write_world(world: World, path: Path, comment: str = "") -> None:
+    data = world.model_dump(mode="json", exclude={"source"})
+    text = (f"# {comment}\n" if comment else "") + yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+    Path(path).write_text(text)
+
+
+# ----- one attempt
+
+
+def _attempt(rng: np.random.Generator, name: str) -> World | None:
+    width, height = (float(round(v, 2)) for v in rng.uniform(*SIDE, size=2))
+    walls = _outer_walls(width, height)
+    cylinders: list[dict] = []
+    markers = [(0.2, 0.2), (width - 0.2, 0.2), (width - 0.2, height - 0.2), (0.2, height - 0.2)]
+    for _ in range(int(rng.integers(0, MAX_OBSTACLES + 1))):
+        kind = rng.choice(["cylinder", "box", "slanted wall"])
+        centre = [round(float(rng.uniform(0.5, width - 0.5)), 3), round(float(rng.uniform(0.5, height - 0.5)), 3)]
+        if kind == "cylinder":
+            cylinders.append({"center": centre, "radius": round(float(rng.uniform(*CYLINDER_RADIUS)), 3)})
+        elif kind == "box":
+            size = [round(float(rng.uniform(0.2, 0.8)), 3), round(float(rng.uniform(0.2, 0.6)), 3)]
+            walls.append({"center": centre, "size": size, "yaw_deg": round(float(rng.uniform(0, 180)), 1)})
+        else:
+            size = [round(float(rng.uniform(0.6, 1.5)), 3), 0.1]
+            walls.append({"center": centre, "size": size, "yaw_deg": round(float(rng.uniform(0, 180)), 1)})
+    data = {
+        "name": name,
+        "description": f"generated {width} x {height} m arena, {len(walls) - 4 + len(cylinders)} obstacles",
+        "bounds": {"xmin": 0.0, "xmax": width, "ymin": 0.0, "ymax": height},
+        "spawn": {"x": 0.0, "y": 0.0, "yaw": 0.0},  # placeholder until the free space is known
+        "walls": walls,
+        "cylinders": cylinders,
+        "training_goals": {"xmin": 0.2, "xmax": width - 0.2, "ymin": 0.2, "ymax": height - 0.2,
+                           "clearance": GOAL_CLEARANCE},
+        "evaluation_goals": [[width / 2, height / 2]],
+        "markers": {"dictionary": "DICT_APRILTAG_36h11", "size": 0.15,
+                    "items": [{"id": 100 + i, "center": list(m)} for i, m in enumerate(markers)]},
+        "camera": {"height": round(max(2.8, 0.7 * max(width, height)), 2)},
+    }
+    draft = World.model_validate(data)
+    goal_cells, xs, ys = _goal_cells(draft, width, height)
+    if goal_cells is None or draft.obstacles.clearance(np.array(markers)).min() < MARKER_CLEARANCE:
+        return None
+    free = np.argwhere(goal_cells)
+    spawn = free[rng.integers(len(free))]
+    sx, sy = float(xs[spawn[1]]), float(ys[spawn[0]])
+    goals = []
+    for cx, cy in ((0, 0), (width, 0), (width, height), (0, height)):
+        goal = _corner_goal(draft, rng, cx, cy, width, height, (sx, sy))
+        if goal is None:
+            return None
+        goals.append(goal)
+    data["spawn"] = {"x": round(sx, 3), "y": round(sy, 3), "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
+    data["evaluation_goals"] = goals
+    return parse_world(data, source=f"<generated {name}>")
+
+
+def _outer_walls(width: float, height: float) -> list[dict]:
+    t = WALL
+    return [
+        {"center": [width + t / 2, height / 2], "size": [t, height + 2 * t]},
+        {"center": [-t / 2, height / 2], "size": [t, height + 2 * t]},
+        {"center": [width / 2, height + t / 2], "size": [width + 2 * t, t]},
+        {"center": [width / 2, -t / 2], "size": [width + 2 * t, t]},
+    ]
+
+
+def _goal_cells(world: World, width: float, height: float):
+    """Mask of grid cells with the goals' clearance, all in the robot's one passable component (else None)."""
+    xs, ys = np.arange(GRID / 2, width, GRID), np.arange(GRID / 2, height, GRID)
+    gx, gy = np.meshgrid(xs, ys)
+    clearance = world.obstacles.clearance(np.c_[gx.ravel(), gy.ravel()]).reshape(gx.shape)
+    passable, goal_cells = clearance >= PASSAGE, clearance >= GOAL_CLEARANCE
+    labels, count = ndimage.label(passable)  # 4-connected
+    if not goal_cells.any() or count == 0:
+        return None, xs, ys
+    parts = np.unique(labels[goal_cells])
+    return (goal_cells if len(parts) == 1 else None), xs, ys
+
+
+def _corner_goal(world: World, rng, cx: float, cy: float, width: float, height: float, spawn) -> list[float] | None:
+    """A goal 0.45-0.8 m from both walls of one corner, with the goal clearance and 1 m from the spawn."""
+    for _ in range(50):
+        dx, dy = rng.uniform(*CORNER_INSET, size=2)
+        x = dx if cx == 0 else width - dx
+        y = dy if cy == 0 else height - dy
+        if math.hypot(x - spawn[0], y - spawn[1]) >= 1.0 and world.clearance(x, y) >= GOAL_CLEARANCE:
+            return [round(float(x), 3), round(float(y), 3)]
+    return None
