@@ -2,8 +2,8 @@
 
 :class:`LivePolicy` is the decision logic without any I/O: it keeps the latest scan, pose, goal and tracker
 state with their arrival times and turns them into one command. It builds the 26-float state with the
-simulator's own definitions (``sim.lidar`` beam angles, ``sim.task.observe``), so training and deployment
-share one observation. It holds (zero Twist) when the scan or pose is older than ``max_age`` seconds of
+same definitions as the simulator (:func:`domain.scan.observation_ranges` for the ranges,
+``sim.task.observe`` for the rest), so training and deployment share one observation. It holds (zero Twist) when the scan or pose is older than ``max_age`` seconds of
 local (monotonic) time, when there is no goal, once the goal is reached, and while the tracker reports
 "lost". Freshness is judged by arrival time, not message stamps, so clock offsets between machines and a
 simulator running faster than real time cannot make stale data look fresh.
@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from agent.model_file import QModel, check_model
-from sim.lidar import LDS01, OBSERVED_BEAMS
+from domain.scan import observation_ranges
 from sim.task import observe
 from wire.codecs import Pose2DStamped, Scan
 
@@ -45,16 +45,10 @@ class Decision:
 
 
 def observed_ranges(scan: Scan) -> np.ndarray:
-    """The 24 ranges the policy observes, picked from a scan of any resolution by beam angle.
-
-    Beam angles are the simulator's (``sim.lidar``); a beam with no return (inf, NaN) reads ``range_max``
-    as in training, and every range is clipped to [0, range_max]."""
-    wanted = LDS01.offsets(OBSERVED_BEAMS)
-    n = len(scan.ranges)
-    idx = np.rint((wanted - scan.angle_min) / scan.angle_increment).astype(np.int64) % n
-    ranges = scan.ranges[idx].astype(np.float32)
-    ranges[~np.isfinite(ranges)] = LDS01.range_max
-    return np.clip(ranges, 0.0, LDS01.range_max)
+    """The 24 ranges the policy observes: :func:`domain.scan.observation_ranges` with the scan's own
+    ``angle_min``, ``angle_increment``, ``range_min`` and ``range_max`` (so a 0.0, inf or NaN reading, or one
+    outside the scan's limits, is no return and reads 3.5 m, as in training)."""
+    return observation_ranges(scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max)
 
 
 def state_vector(scan: Scan, pose: tuple[float, float, float], goal: tuple[float, float]) -> np.ndarray:
@@ -79,9 +73,13 @@ class LivePolicy:
 
     # --- inputs (called from Zenoh callback threads) -------------------------------------------------
     def on_scan(self, scan: Scan) -> None:
-        """Keep a scan; one without a usable beam spacing is counted and dropped (it cannot be indexed)."""
+        """Keep a scan; one without a usable beam spacing (it cannot be indexed) or with unusable range limits
+        (non-finite, negative, or ``range_max <= range_min``: every reading would count as no return, which
+        reads as free space) is counted and dropped."""
+        usable = (bool(scan.angle_increment) and math.isfinite(scan.range_min) and math.isfinite(scan.range_max)
+                  and 0 <= scan.range_min < scan.range_max)
         with self._lock:
-            if not scan.angle_increment:
+            if not usable:
                 self.rejected_scans += 1
                 return
             self.scan = (self.clock(), scan)

@@ -11,7 +11,8 @@ import torch
 from agent.live import LivePolicy, observed_ranges, state_vector
 from agent.model_file import action_spec, load_model, observation_spec, save_model
 from agent.networks import PAPER_NETWORK, build_q_network
-from sim import lidar
+from conftest import shipped_model
+from sim import kinematics, lidar
 from sim.lidar import LidarModel
 from sim.task import TaskConfig
 from sim.vec_env import BatchedNavEnv
@@ -64,6 +65,133 @@ def test_a_scan_without_beam_spacing_is_dropped(tmp_path):
     policy = LivePolicy(constant_action_model(tmp_path / "m.pt", 2), TaskConfig.paper(), clock=Clock())
     policy.on_scan(codecs.Scan(np.ones(360, np.float32), 0.0, 0.0, 0.12, 3.5, 0.0))
     assert policy.scan is None and policy.rejected_scans == 1
+
+
+@pytest.mark.parametrize("range_min, range_max", [(0.12, 0.0), (0.12, 0.12), (-0.1, 3.5), (0.12, math.nan),
+                                                  (math.inf, 3.5)])
+def test_a_scan_with_unusable_range_limits_is_dropped(tmp_path, range_min, range_max):
+    """Every reading of such a scan would count as no return, i.e. free space all round: never drive on it."""
+    policy = LivePolicy(constant_action_model(tmp_path / "m.pt", 2), TaskConfig.paper(), clock=Clock())
+    policy.on_scan(codecs.Scan(np.ones(360, np.float32), 0.0, math.radians(1), range_min, range_max, 0.0))
+    assert policy.scan is None and policy.rejected_scans == 1
+
+
+# --- scans as real drivers publish them ------------------------------------------------------------------
+# From (-1.2, -1.3) in stage1 the beams towards the far corner see more than 3.5 m, and those along the near
+# walls about 0.5 m: a scan with both kinds of reading.
+DRIVER_POSE = (-1.2, -1.3, 0.4)
+
+
+def true_distances(n: int, angle_min: float, inc: float) -> np.ndarray:
+    """Exact distances (n,) from DRIVER_POSE in stage1 along beam i at angle_min + i * inc (robot frame)."""
+    world = load_world("stage1")
+    x, y, yaw = DRIVER_POSE
+    offsets = angle_min + np.arange(n) * inc
+    return world.obstacles.cast(np.array([[x, y]]), np.array([yaw]), offsets)[0].astype(np.float32)
+
+
+def clean_scan() -> codecs.Scan:
+    """The simulator's ideal scan, through the codec: 360 beams from 0 deg, +1 deg, no return = 3.5 m."""
+    d = true_distances(360, 0.0, math.radians(1))
+    return codecs.decode_scan(codecs.encode_scan(np.minimum(d, 3.5), 0.0))
+
+
+def driver_scan(n: int, angle_min: float, inc: float, no_return: float, range_min: float = 0.12,
+                range_max: float = 3.5) -> codecs.Scan:
+    """A scan shaped like a real driver's: beams past range_max or under range_min read ``no_return``."""
+    d = true_distances(n, angle_min, inc)
+    ranges = np.where((d >= range_min) & (d <= range_max), d, np.float32(no_return)).astype(np.float32)
+    return codecs.decode_scan(codecs.encode_scan(ranges, 0.0, angle_min=angle_min, angle_increment=inc,
+                                                 range_min=range_min, range_max=range_max))
+
+
+DEG = math.radians(1)
+
+
+@pytest.mark.parametrize("n, angle_min, inc", [
+    (360, 0.0, DEG),                # hls_lfcd_lds_driver (LDS-01)
+    (360, 0.0, -DEG),               # chronological_order: the same sweep published in -1 deg steps
+    (360, -math.pi, DEG),           # a -180..180 deg scanner
+    (360, math.pi, -DEG),
+    (720, 0.0, DEG / 2),            # 0.5 deg resolution
+    (720, -math.pi, DEG / 2),
+    (720, 0.0, -DEG / 2),
+], ids=lambda v: f"{v:.4f}" if isinstance(v, float) else str(v))
+@pytest.mark.parametrize("no_return", [0.0, math.inf, math.nan], ids=["zero", "inf", "nan"])
+def test_driver_shaped_scans_give_the_clean_scans_ranges(n, angle_min, inc, no_return):
+    scan = driver_scan(n, angle_min, inc, no_return)
+    blank = scan.ranges == 0.0 if no_return == 0.0 else ~np.isfinite(scan.ranges)
+    assert blank.sum() > n // 20, "the pose must give beams without a return"
+    expected = observed_ranges(clean_scan())
+    assert (expected == 3.5).sum() >= 2 and expected.min() < 1.0
+    np.testing.assert_allclose(observed_ranges(scan), expected, atol=1e-5)
+
+
+def test_a_zero_reading_is_free_space_not_an_obstacle_touching_the_robot():
+    ranges = np.full(360, 2.0, dtype=np.float32)
+    ranges[:30] = 0.0  # the LDS-01 driver's "no return" on the beams straight ahead
+    scan = codecs.decode_scan(codecs.encode_scan(ranges, 0.0))
+    picked = observed_ranges(scan)
+    assert picked[0] == 3.5 and picked[1] == 3.5 and picked[2] == 2.0
+
+
+def test_readings_outside_the_scans_own_limits_are_no_returns():
+    ranges = np.full(360, 2.0, dtype=np.float32)
+    ranges[0], ranges[15] = 0.10, 3.2  # under range_min 0.15; over range_max 3.0
+    scan = codecs.decode_scan(codecs.encode_scan(ranges, 0.0, range_min=0.15, range_max=3.0))
+    assert observed_ranges(scan)[:3].tolist() == [3.5, 3.5, 2.0]
+
+
+# --- the live agent on LDS-01-shaped scans, closed loop ---------------------------------------------------
+ROLLOUT_DT = 0.2  # s per decision, as in training
+SUBSTEPS = 20     # clearance checked every 0.01 s of the motion
+
+
+@pytest.mark.parametrize("actuation", ["ideal", "realistic"])
+@pytest.mark.parametrize("goal_index", range(4))
+def test_live_agent_on_lds01_scans_drives_to_each_stage1_goal(goal_index, actuation):
+    """The shipped ddqn_stage1 as the live agent (LivePolicy.decide), fed realistic LDS-01 scans (0.0 on every
+    beam past 3.5 m or under 0.12 m, distance-dependent noise, dropouts, rear mount, 0.2 s sweep) through the
+    codec, reaches each evaluation goal of stage1 from the spawn within 500 steps without touching anything.
+    ``realistic`` also shapes the commands as the Burger does (Realism.realistic: firmware clamp, acceleration
+    limit, motor noise, 0.05 s latency)."""
+    model = load_model(shipped_model("ddqn_stage1"))
+    world, task = load_world("stage1"), TaskConfig.paper()
+    scanner = LidarModel.realistic("lds01")
+    realism = kinematics.Realism.realistic() if actuation == "realistic" else kinematics.Realism()
+    drive = kinematics.Drive(1, realism, dt=ROLLOUT_DT)
+    rng = np.random.default_rng([7, goal_index])
+    goal = world.evaluation_goals[goal_index]
+    policy = LivePolicy(model, task, clock=Clock())
+    assert policy.on_goal(codecs.Pose2DStamped(goal[0], goal[1], 0.0, 0.0, frame_id="map"))
+    pose = np.array([world.spawn.x, world.spawn.y, world.spawn.yaw])
+    applied = (0.0, 0.0)
+    zeros, lowest = 0, math.inf
+    for step in range(task.max_steps):
+        ranges = lidar.scan(world, pose, rng, scanner, velocity=applied)
+        zeros += int((ranges == 0.0).sum())
+        policy.on_scan(codecs.decode_scan(codecs.encode_scan(ranges, step * ROLLOUT_DT, range_min=scanner.range_min,
+                                                             range_max=scanner.range_max)))
+        policy.on_pose(*pose)
+        decision = policy.decide()
+        if decision.reason == "goal reached":
+            break
+        assert decision.state == "driving", decision
+        noise = rng.standard_normal((1, drive.noise_channels)) if drive.noise_channels else None
+        v, w = (float(a[0]) for a in drive.apply(np.array([decision.linear]), np.array([decision.angular]), noise))
+        # the previous command stays in force for the latency, then this one (as the virtual robot does)
+        for (sv, sw), span in ((applied, realism.latency), ((v, w), ROLLOUT_DT - realism.latency)):
+            n = max(1, round(SUBSTEPS * span / ROLLOUT_DT))
+            for _ in range(n if span > 0 else 0):
+                pose = kinematics.integrate(pose, sv, sw, span / n)
+                lowest = min(lowest, float(world.obstacles.clearance(pose[None, :2])[0]))
+                assert world.bounds.contains(pose[0], pose[1]), f"left the arena at step {step}: {pose}"
+        assert lowest > kinematics.ROBOT_RADIUS, f"collision at step {step}: clearance {lowest:.3f} m at {pose}"
+        applied = (v, w)
+    else:
+        raise AssertionError(f"goal {goal} not reached in {task.max_steps} steps; ended at {pose}")
+    assert math.dist(pose[:2], goal) < task.goal_radius
+    assert zeros > 100, "the scans must have carried the LDS-01's 0.0 readings"
 
 
 class Clock:
