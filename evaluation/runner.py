@@ -2,9 +2,10 @@
 
 Starting a trial publishes the goal to the robot's agent and starts the clock. Every pose (the decisive
 source and the other one), scan and command that follows is recorded for the trial; the first of
-success, collision (scan or out of the arena) and timeout ends it (:mod:`evaluation.outcomes`), and the
-agent is told to stop. A trial is interrupted, not continued, when the tracker loses the robot, no pose
-came for ``pose_timeout``, or the agent's liveliness token disappears. With ``sim`` the runner resets the
+success, collision (footprint on the world's geometry, stall, scan or out of the arena) and timeout ends it
+(:mod:`evaluation.outcomes`, applied by :class:`evaluation.trial_watch.TrialWatch`), and the agent is told to
+stop. A trial is interrupted, not continued, when the tracker loses the robot, no pose came for
+``pose_timeout``, or the agent's liveliness token disappears. With ``sim`` the runner resets the
 virtual robot to its spawn (with seeded jitter) before each trial and starts the session's next planned
 trial after each valid one, so a session runs unattended; otherwise an operator confirms the robot is back
 at the start before each trial. Each robot namespace runs independently.
@@ -83,7 +84,7 @@ class Runner:
             ending = watch.on_pose(x, y, t) if watch is not None else None
             self.hub.pose(ns, source, t, x, y, yaw, watch.live() if watch is not None else None)
             if ending is not None:
-                self._end(robot, ending, detail={"goal_distance": watch.goal_distance()})
+                self._end(robot, ending, detail=watch.end_detail(ending))
             self._cond.notify_all()
 
     def on_scan(self, ns: str, scan: codecs.Scan, raw: bytes) -> None:
@@ -92,16 +93,16 @@ class Runner:
             watch = robot.watch
             if watch is not None and scan.t >= watch.t0:
                 self.writer.message(watch.trial_id, Message(scan.t, "scan", codecs.LASER_SCAN, raw))
-                ending = watch.on_scan(scan.ranges, scan.t)
+                ending = watch.on_scan(scan.ranges, scan.t, scan.range_min, scan.range_max)
                 if ending is not None:
                     self._end(robot, ending, detail={"nearest_range": watch.nearest})
             self.hub.scan(ns, scan)
 
-    def on_command(self, ns: str, raw: bytes) -> None:
+    def on_command(self, ns: str, twist: tuple[float, float], raw: bytes) -> None:
         with self._cond:
             watch = self._robot(ns).watch
             if watch is not None:
-                watch.on_command()
+                watch.on_command(*twist)
                 self.writer.message(watch.trial_id, Message(watch.last_t, "cmd_vel", codecs.TWIST, raw))
 
     def on_agent_status(self, ns: str, status: dict[str, Any]) -> None:

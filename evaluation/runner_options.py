@@ -16,6 +16,12 @@ def add_runner_args(parser: argparse.ArgumentParser) -> None:
                         "pose); the other is stored as a second trajectory source when present")
     g.add_argument("--trial-timeout", type=float, metavar="S",
                    help="seconds of robot time before a trial times out (default: 100 = 500 steps of 0.2 s)")
+    g.add_argument("--footprint-margin", type=float, metavar="M",
+                   help="a collision when the robot's footprint (0.105 m disk) plus this margin for the pose's "
+                        "error touches the world's walls or obstacles (default: 0.01 m)")
+    g.add_argument("--stall-time", type=float, metavar="S",
+                   help="a collision when forward motion is commanded this many seconds of robot time while the "
+                        "pose moves less than 0.03 m (default: 1.0)")
     g.add_argument("--jitter", type=float, nargs=2, metavar=("M", "RAD"),
                    help="with --sim: spread of the reset pose around the spawn (default: 0.05 m 0.1 rad)")
     g.add_argument("--seed", type=int, help="with --sim: seed of the reset jitter (default: 0)")
@@ -28,6 +34,8 @@ def runner_config(args: argparse.Namespace):
     from evaluation.outcomes import TrialRules
     from evaluation.runner_config import RunnerConfig
 
+    rules = {"timeout": args.trial_timeout, "footprint_margin": args.footprint_margin, "stall_time": args.stall_time}
+    rules = {k: v for k, v in rules.items() if v is not None}
     given = {"jitter": tuple(args.jitter) if args.jitter else None, "seed": args.seed, "live_rate": args.live_rate,
-             "rules": TrialRules(timeout=args.trial_timeout) if args.trial_timeout is not None else None}
+             "rules": TrialRules(**rules) if rules else None}
     return RunnerConfig(sim=args.sim, pose_source=args.pose, **{k: v for k, v in given.items() if v is not None})

@@ -4,6 +4,11 @@ The clock starts at ``t0``, the stamp of the robot's latest pose when the goal w
 stamps of the robot's own messages (the simulator's clock under ``--speed``), so episode times are in
 simulated seconds. Messages stamped before ``t0`` (in flight from before the goal, or from before a reset)
 are ignored: they say nothing about this trial.
+
+Each decisive pose is judged with its clearance from the world's geometry (the footprint rule) and, with the
+commands seen so far, by the stall rule; each scan by the scan rule (:mod:`evaluation.outcomes`). Success,
+collision and timeout are decided here and nowhere else (the runner adds only the interruptions), so a stream
+replayed through a watch (``bench/collisions.py``) is decided as the live service would decide it.
 """
 
 from __future__ import annotations
@@ -12,7 +17,8 @@ import math
 
 import numpy as np
 
-from evaluation.outcomes import Ending, TrialRules, goal_distance, judge_pose, judge_scan, nearest_return
+from evaluation.outcomes import (FOOTPRINT_COLLISION, OUT_OF_BOUNDS, STALL, Ending, StallWatch, TrialRules,
+                                 goal_distance, judge_pose, judge_scan, nearest_return)
 from evaluation.schemas import TrialOut
 from sim.world import World
 
@@ -27,6 +33,8 @@ class TrialWatch:
         self.path: list[tuple[float, float]] = [start_xy]
         self.n_commands = 0
         self.nearest = math.inf  # smallest valid laser range seen
+        self.clearance = math.inf  # of the latest decisive pose: centre to the nearest obstacle surface
+        self.stall = StallWatch(rules)
         self.ending: Ending | None = None
 
     @property
@@ -37,22 +45,39 @@ class TrialWatch:
         return max(0.0, (self.last_t if t is None else t) - self.t0)
 
     def on_pose(self, x: float, y: float, t: float) -> Ending | None:
-        """A pose of the followed source; returns the trial's ending if this pose decides it."""
+        """A pose of the followed source; returns the trial's ending if this pose decides it: out of bounds,
+        footprint, stall, goal, timeout, in that order."""
         if t < self.t0:
             return None
         self.last_t = max(self.last_t, t)
         self.path.append((x, y))
-        return judge_pose(self.rules, self.world.bounds, self.goal, x, y, self.elapsed(t))
+        self.clearance = self.world.clearance(x, y)
+        stalled = self.stall.on_pose(x, y, t)
+        ending = judge_pose(self.rules, self.world.bounds, self.goal, x, y, self.elapsed(t), self.clearance)
+        if stalled is not None and ending not in (OUT_OF_BOUNDS, FOOTPRINT_COLLISION):
+            return stalled  # a stall wins over an arrival or a timeout seen at the same pose
+        return ending
 
-    def on_scan(self, ranges: np.ndarray, t: float) -> Ending | None:
+    def on_scan(self, ranges: np.ndarray, t: float, range_min: float, range_max: float) -> Ending | None:
+        """A scan (its ranges and the LaserScan's own ``range_min``/``range_max``)."""
         if t < self.t0:
             return None
         self.last_t = max(self.last_t, t)
-        self.nearest = min(self.nearest, nearest_return(ranges))
-        return judge_scan(self.rules, ranges)
+        self.nearest = min(self.nearest, nearest_return(ranges, range_min, range_max))
+        return judge_scan(self.rules, ranges, range_min, range_max)
 
-    def on_command(self) -> None:
+    def on_command(self, v: float, w: float) -> None:
+        """A ``cmd_vel`` (linear.x ``v``, angular.z ``w``), stamped with the latest message time."""
         self.n_commands += 1
+        self.stall.on_command(v, self.last_t)
+
+    def end_detail(self, ending: Ending) -> dict:
+        """What the event log keeps with ``ending``, decided by the latest pose."""
+        detail = {"goal_distance": self.goal_distance(),
+                  "clearance": self.clearance if math.isfinite(self.clearance) else None}
+        if ending == STALL:
+            detail["stalled_for"] = self.stall.stalled_for(self.last_t)
+        return detail
 
     def goal_distance(self) -> float:
         return goal_distance(*self.path[-1], self.goal)

@@ -1,7 +1,8 @@
 """A scripted robot + agent for the runner tests, on its own Zenoh session: it publishes poses (tracked_pose
 and odom) and scans on a clock that runs ``speed`` times faster than the wall clock, drives toward the goal
 it is sent (publishing a cmd_vel per step, as an agent does), obeys {"command": "stop"}, answers the sim
-reset queryable (with a reset event, as the virtual robot does) and holds an agent liveliness token. ``behaviour`` picks how the trial goes wrong."""
+reset queryable (with a reset event, as the virtual robot does) and holds an agent liveliness token. ``behaviour`` picks how the trial goes wrong.
+Its cmd_vel says what it does: forward (0.15 m/s) while it drives or pushes, zero while it stands."""
 
 from __future__ import annotations
 
@@ -12,21 +13,33 @@ import time
 
 import numpy as np
 
+from domain.robot import FOOTPRINT_RADIUS
+from sim import lidar
+from sim.world import World
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import decode_json, subscribe
 
 RATE_HZ = 50.0  # wall-clock steps per second
+LDS01_DRIVER = lidar.LidarModel(noise_sigma=0.0, driver="lds01")  # 0.0 for no return and under 0.12 m
 
 
 class ScriptedRobot:
     """``behaviour``: drive (to the goal), away (out of the arena), stay (until the timeout), crash (a scan
-    range of 0.1 m after ``after`` steps), vanish (liveliness token gone after ``after`` steps), lose (tracker
-    status lost after ``after`` steps), mute (no more poses after ``after`` steps)."""
+    range of 0.1 m after ``after`` steps, from a scanner whose range_min is 0.05 m), vanish (liveliness token
+    gone after ``after`` steps), lose (tracker status lost after ``after`` steps), mute (no more poses after
+    ``after`` steps), wall (straight ahead along its heading, whatever the goal, until its footprint touches
+    an obstacle of ``real_world``; there it stands, still commanding forward, as the virtual robot does).
+    The wall robot publishes LDS-01 scans of ``real_world`` as the driver does: 0.0 under 0.12 m."""
 
     def __init__(self, ns: str, behaviour: str = "drive", *, speed: float = 5.0, velocity: float = 0.5,
-                 start: tuple[float, float, float] = (0.0, 0.0, 0.0), after: int = 5) -> None:
+                 start: tuple[float, float, float] = (0.0, 0.0, 0.0), after: int = 5,
+                 real_world: World | None = None) -> None:
         self.ns, self.behaviour, self.speed, self.velocity, self.after = ns, behaviour, speed, velocity, after
+        if behaviour == "wall" and real_world is None:
+            raise ValueError("the wall robot needs the real_world it drives in")
+        self.real_world = real_world
+        self.touched_at: float | None = None  # stamp at which the wall robot's footprint touched an obstacle
         self.x, self.y, self.yaw = start
         self.t = time.time()
         self.goal: tuple[float, float] | None = None
@@ -73,11 +86,14 @@ class ScriptedRobot:
             if driving:
                 self.steps += 1
                 gx, gy = self.goal if self.behaviour != "away" else (self.x + 10.0, self.y)
-                if self.behaviour not in ("stay", "crash", "lose", "mute", "vanish"):
+                moving = self.behaviour in ("drive", "away", "wall")
+                if self.behaviour == "wall":
+                    self._push(dt)
+                elif moving:
                     self.yaw = math.atan2(gy - self.y, gx - self.x)
                     step = min(self.velocity * dt, math.hypot(gx - self.x, gy - self.y))
                     self.x, self.y = self.x + step * math.cos(self.yaw), self.y + step * math.sin(self.yaw)
-                out.append((keys.cmd_vel(self.ns), codecs.encode_twist(0.15, 0.0)))
+                out.append((keys.cmd_vel(self.ns), codecs.encode_twist(0.15 if moving else 0.0, 0.0)))
                 self.commands += 1
             late = driving and self.steps > self.after
             if not (self.behaviour == "mute" and late):
@@ -85,14 +101,39 @@ class ScriptedRobot:
                 out.append((keys.odom(self.ns), codecs.encode_odom(self.x, self.y, self.yaw, 0.15, 0.0, self.t)))
                 self.published["tracker"].append(self.t)
                 self.published["odom"].append(self.t)
-            near = 0.1 if self.behaviour == "crash" and late else 1.0
-            out.append((keys.scan(self.ns), codecs.encode_scan(np.full(360, near, dtype=np.float32), self.t)))
+            if self.behaviour == "wall":
+                ranges = lidar.scan(self.real_world, np.array([self.x, self.y, self.yaw]), None, LDS01_DRIVER)
+                out.append((keys.scan(self.ns), codecs.encode_scan(ranges, self.t)))
+            elif self.behaviour == "crash":
+                near = 0.1 if late else 1.0
+                out.append((keys.scan(self.ns), codecs.encode_scan(np.full(360, near, dtype=np.float32), self.t,
+                                                                   range_min=0.05)))
+            else:
+                out.append((keys.scan(self.ns), codecs.encode_scan(np.full(360, 1.0, dtype=np.float32), self.t)))
             if self.behaviour == "lose" and late:
                 out.append((keys.tracker_status(self.ns), json.dumps({"state": "lost"}).encode()))
             if self.behaviour == "vanish" and late and self._token is not None:
                 self._token.undeclare()
                 self._token = None
         return out
+
+    def _push(self, dt: float) -> None:
+        """The wall robot: one step straight ahead, ending where its footprint touches an obstacle if it
+        would reach one (the contact point found by bisection along the step)."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+
+        def free(d: float) -> bool:
+            return self.real_world.clearance(self.x + d * c, self.y + d * s) >= FOOTPRINT_RADIUS
+
+        step = self.velocity * dt
+        if not free(step):
+            lo, hi = 0.0, step
+            for _ in range(40):
+                lo, hi = ((lo + hi) / 2, hi) if free((lo + hi) / 2) else (lo, (lo + hi) / 2)
+            step = lo
+            if self.touched_at is None:
+                self.touched_at = self.t
+        self.x, self.y = self.x + step * c, self.y + step * s
 
     def _run(self) -> None:
         while not self._quit.wait(1.0 / RATE_HZ):

@@ -8,12 +8,15 @@ import time
 import pytest
 
 from eval_scripted_robot import ScriptedRobot
-from evaluation.outcomes import TrialRules
+from domain.robot import FOOTPRINT_RADIUS
+from evaluation.outcomes import TrialRules, judge_scan
 from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_protocol import RunnerError
 from evaluation.schemas import Plan, Point, SessionCreate, SessionOut, TrialOut
 from evaluation.store import Store
+from sim.world import load_world, parse_world
+from wire.codecs import decode_scan
 from wire.session import open_session
 
 GOAL = (-1.5, 1.5)  # stage1's first evaluation goal, 2.12 m from the spawn (0, 0)
@@ -26,12 +29,24 @@ def store(tmp_path):
     store.close()
 
 
+FLOOR = """# stage1's floor with no walls: the arena is only marked on the floor, as a taped area is
+name: floor
+bounds: {xmin: -1.85, xmax: 1.85, ymin: -1.85, ymax: 1.85}
+spawn: {x: 0.0, y: 0.0, yaw: 0.0}
+training_goals: {xmin: -1.65, xmax: 1.65, ymin: -1.65, ymax: 1.65, clearance: 0.3}
+evaluation_goals: [[-1.5, 1.5], [-1.5, -1.5], [1.5, -1.5], [1.5, 1.5]]
+"""
+
+
 @pytest.fixture
-def make_runner(store, zenoh_ports):
+def make_runner(store, zenoh_ports, tmp_path):
     runners: list[Runner] = []
+    worlds = tmp_path / "worlds"
+    worlds.mkdir()
+    (worlds / "floor.yaml").write_text(FLOOR)
 
     def make(**config) -> Runner:
-        runners.append(Runner(store, open_session(), RunnerConfig(**config)))
+        runners.append(Runner(store, open_session(), RunnerConfig(**config), worlds_dir=worlds))
         return runners[-1]
 
     yield make
@@ -52,8 +67,8 @@ def robots():
         robot.close()
 
 
-def new_session(store: Store, ns: str, goals=(GOAL,), trials_per_goal: int = 1) -> SessionOut:
-    spec = SessionCreate(name=f"test {ns}", world="stage1", algorithm="ddqn", robot_namespace=ns)
+def new_session(store: Store, ns: str, goals=(GOAL,), trials_per_goal: int = 1, world: str = "stage1") -> SessionOut:
+    spec = SessionCreate(name=f"test {ns}", world=world, algorithm="ddqn", robot_namespace=ns)
     return store.create_session(spec, Plan(goals=[Point(x=x, y=y) for x, y in goals], trials_per_goal=trials_per_goal))
 
 
@@ -112,15 +127,64 @@ def test_success_is_decided_on_the_goal_radius_and_everything_is_recorded(store,
 
 
 def test_two_robots_collide_at_once_by_scan_and_by_leaving_the_arena(store, make_runner, robots):
+    """tb3_2 leaves an arena with no walls (in stage1 the walls' footprint rule would end it first)."""
     runner = make_runner(sim=True)
     robots("tb3_1", "crash", after=5)
     robots("tb3_2", "away", velocity=2.0)
-    a, b = new_session(store, "tb3_1"), new_session(store, "tb3_2")
+    a, b = new_session(store, "tb3_1"), new_session(store, "tb3_2", world="floor")
     trial_a, trial_b = start(runner, a), start(runner, b)
     trial_a, trial_b = finished(store, trial_a.id), finished(store, trial_b.id)
     assert (trial_a.outcome, reason_of(store, trial_a.id)) == ("collision", "scan_range")
     assert (trial_b.outcome, reason_of(store, trial_b.id)) == ("collision", "out_of_bounds")
     assert store.trajectory(trial_b.id, "tracker")[-1].x > 1.85
+
+
+def trial_scans(store: Store, trial_id: int):
+    return [decode_scan(m.data) for m in store.messages(trial_id) if m.topic == "scan"]
+
+
+def finish_event(store: Store, trial_id: int) -> dict:
+    return next(e for e in store.events(trial_id=trial_id) if e.kind == "trial_finished").detail
+
+
+def test_driving_into_a_wall_seen_by_an_lds01_ends_as_a_footprint_collision(store, make_runner, robots):
+    """The LDS-01 driver publishes 0.0 for every range under 0.12 m, so no scan ever shows the wall up
+    close; the tracked pose and the world file do."""
+    stage1 = load_world("stage1")  # inner face of the east wall at x = 1.85
+    runner = make_runner(sim=True)
+    robots("tb3_1", "wall", velocity=0.5, real_world=stage1)  # heads east (yaw 0 +- 0.1 rad of jitter)
+    trial = finished(store, start(runner, new_session(store, "tb3_1")).id)
+
+    assert (trial.outcome, reason_of(store, trial.id)) == ("collision", "footprint")
+    last = store.trajectory(trial.id, "tracker")[-1]
+    assert last.x > 1.7 and FOOTPRINT_RADIUS <= stage1.clearance(last.x, last.y) < FOOTPRINT_RADIUS + 0.01
+    assert finish_event(store, trial.id)["clearance"] == pytest.approx(stage1.clearance(last.x, last.y))
+    scans = trial_scans(store, trial.id)
+    assert len(scans) >= 5 and all(s.range_min == pytest.approx(0.12) for s in scans)
+    assert scans[-1].ranges[180] == 0.0, "LDS-01 scans: 0.0 where nothing returned (the west wall is 3.5+ m away)"
+    assert not any(judge_scan(TrialRules(), s.ranges, s.range_min, s.range_max) for s in scans)
+
+
+def test_pushing_against_an_obstacle_missing_from_the_world_file_ends_as_a_stall(store, make_runner, robots):
+    """A box on the real floor that the world file lacks: the footprint rule cannot see it and the LDS-01
+    reads 0.0 toward it, but the robot is commanded forward and does not move."""
+    data = load_world("stage1").model_dump(mode="json", exclude={"source"})
+    data["walls"].append({"center": [1.1, 0.0], "size": [0.2, 1.2], "yaw_deg": 0})
+    real = parse_world(data)
+    runner = make_runner(sim=True)
+    robot = robots("tb3_1", "wall", velocity=0.5, real_world=real)
+    trial = finished(store, start(runner, new_session(store, "tb3_1")).id)
+
+    assert (trial.outcome, reason_of(store, trial.id)) == ("collision", "stall")
+    assert robot.touched_at is not None
+    samples = store.trajectory(trial.id, "tracker")
+    assert samples[-1].x == pytest.approx(1.0 - FOOTPRINT_RADIUS, abs=0.01)
+    ended = samples[0].t + trial.episode_time
+    assert 0.99 <= ended - robot.touched_at <= 1.3, "judged about a second of robot time after it stopped"
+    assert finish_event(store, trial.id)["stalled_for"] >= 1.0
+    last = trial_scans(store, trial.id)[-1]
+    assert last.ranges[0] == 0.0, "the box 0.105 m ahead is under the LDS-01's minimum: 0.0"
+    assert judge_scan(TrialRules(), last.ranges, last.range_min, last.range_max) is None
 
 
 def test_timeout_counts_robot_time_not_wall_time(store, make_runner, robots):

@@ -1,0 +1,22 @@
+"""The TurtleBot3 Burger's footprint: the one definition of how much floor the robot covers.
+
+The footprint is a disk of :data:`FOOTPRINT_RADIUS` around the robot centre (the Burger's ``robot_radius``
+in its nav2 parameters, ``turtlebot3_navigation2/param/burger.yaml``). The simulator moves that disk and
+stops it on contact; the evaluation service judges a collision when the disk, widened by a margin for the
+pose tracker's uncertainty, touches or overlaps a wall or obstacle of the world file.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FOOTPRINT_RADIUS = 0.105  # m: the Burger's footprint as a disk around its centre
+TRACKER_MARGIN = 0.01  # m: default allowance for the tracked pose's error when judging contact
+
+
+def footprint_contact(clearance, radius: float = FOOTPRINT_RADIUS, margin: float = TRACKER_MARGIN):
+    """Whether a footprint whose centre lies ``clearance`` metres from the nearest obstacle surface
+    (negative inside one) touches or overlaps it, allowing ``margin`` for the pose's error:
+    ``clearance < radius + margin``. Scalars give a bool, arrays a boolean array."""
+    touching = np.asarray(clearance) < radius + margin
+    return bool(touching) if touching.ndim == 0 else touching
