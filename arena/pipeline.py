@@ -140,7 +140,7 @@ class Pipeline:
 
     def start_fleet(self, world: str, robots: Sequence[RobotSpec]) -> None:
         """Several virtual robots in ``world`` (parts ``robot NS``), one overhead camera rendering them all
-        from their odometry (``camera``) and one tracker following every marker (``tracker``)."""
+        from their ground truth (``camera``) and one tracker following every marker (``tracker``)."""
         camera = self.data_dir / f"camera-{Path(world).stem}.yaml"
         for r in robots:
             spawn = () if r.spawn is None else ("--spawn=" + ",".join(f"{v:g}" for v in r.spawn),)

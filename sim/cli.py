@@ -41,23 +41,40 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     r = ssub.add_parser("robot", help="a virtual TurtleBot3 Burger over Zenoh (cmd_vel in; scan, odom, frames out)",
                         description="Behaves like a TurtleBot3 with a Zenoh bridge: subscribes cmd_vel, publishes "
-                                    "scan (5 Hz, 360 beams) and odom (30 Hz, ground truth); stops after 0.5 s "
-                                    "without commands and on collision; reset via the arena/NS/sim/reset queryable.")
+                                    "scan (5 Hz, 360 beams), odom (30 Hz, wheel odometry that drifts) and the "
+                                    "ground truth on arena/NS/sim/truth; stops after 0.5 s without commands and on "
+                                    "collision; reset via the arena/NS/sim/reset queryable. Sensor and actuation "
+                                    "are the realistic models (LDS-01 noise, dropouts, mount and sweep; firmware "
+                                    "clamp, acceleration limit, motor noise, command latency) unless --ideal.")
     r.add_argument("--world", default="stage2", help="shipped world name or YAML path (default stage2)")
     r.add_argument("--namespace", default="", help="robot namespace, e.g. tb3_1 (default: none)")
     r.add_argument("--camera", action="store_true", help="also act as the overhead camera, publishing JPEG frames")
     r.add_argument("--marker-id", type=int, default=0, help="id of the ArUco marker on the robot (default 0)")
     r.add_argument("--speed", type=float, default=1.0, help="simulation speed factor vs. real time (default 1.0)")
     r.add_argument("--spawn", type=_pose, help="start pose X,Y,YAW (default: the world's spawn)")
-    r.add_argument("--seed", type=int, default=0, help="seed for sensor and motor noise (default 0)")
-    r.add_argument("--realism", action="store_true", help="wheel-speed saturation, acceleration limit and motor noise")
+    r.add_argument("--seed", type=int, default=0,
+                   help="seed for sensor, motor and odometry noise and (with the namespace) the wheels' odometry scale errors (default 0)")
+    m = r.add_argument_group("sensor and actuation models (default: realistic)")
+    m.add_argument("--ideal", action="store_true",
+                   help="the paper's simulator: exact scanner at the robot centre (0.01 m noise, no return = 3.5), "
+                        "commands applied as sent, exact odometry")
+    m.add_argument("--lidar-driver", choices=["lds01", "rep117"], default=None,
+                   help="how a beam without a return is published: lds01 = 0.0 (hls_lfcd_lds_driver, the default), "
+                        "rep117 = inf")
+    m.add_argument("--latency", type=float, default=None, metavar="S",
+                   help="seconds from a command's arrival to its taking effect, 0-1 (default 0.05; 0 with --ideal)")
+    m.add_argument("--odom-scale-error", type=float, default=None, metavar="FRAC",
+                   help="max relative error of each wheel's odometry travel, drawn per robot (default 0.01)")
+    m.add_argument("--odom-slip", type=float, default=None, metavar="FRAC",
+                   help="std of each wheel's relative travel error per 1/30 s tick (default 0.02)")
     _add_camera_args(r)
     add_zenoh_args(r)
     r.set_defaults(func=_run_robot)
 
-    c = ssub.add_parser("camera", help="a simulated overhead camera rendering robots from their odom",
-                        description="Renders every listed robot (from its ground-truth odom) into one camera "
-                                    "and publishes the frames, so one tracker can follow several robots.")
+    c = ssub.add_parser("camera", help="a simulated overhead camera rendering robots where they truly are",
+                        description="Renders every listed robot (from its ground truth on arena/NS/sim/truth, "
+                                    "not its drifting odom) into one camera and publishes the frames, so one "
+                                    "tracker can follow several robots.")
     c.add_argument("--world", default="stage2", help="shipped world name or YAML path (default stage2)")
     c.add_argument("--robot", type=_robot_marker, action="append", required=True, metavar="ID=NAMESPACE",
                    help="a robot's marker id and namespace (repeatable, as the tracker's --robot), e.g. --robot 0=tb3_1 --robot 1=tb3_2")

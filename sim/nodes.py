@@ -72,26 +72,51 @@ class CameraPublisher:
             self.frames += 1
 
 
-def run_robot(args: argparse.Namespace) -> int:
+def robot_models(args: argparse.Namespace):
+    """(Realism, LidarModel, OdometryModel) for ``arena sim robot``'s flags: the realistic models by default,
+    the paper's ideal ones with ``--ideal``; ``--latency`` applies to either."""
     from sim import kinematics
+    from sim.lidar import LidarModel
+    from sim.robot_node import OdometryModel
+
+    realistic_only = {"--lidar-driver": args.lidar_driver, "--odom-scale-error": args.odom_scale_error,
+                      "--odom-slip": args.odom_slip}
+    if args.ideal:
+        given = [flag for flag, value in realistic_only.items() if value is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)}: only for the realistic models, not with --ideal")
+        latency = 0.0 if args.latency is None else args.latency
+        return kinematics.Realism(latency=latency), LidarModel.ideal(), OdometryModel.ideal()
+    realism = kinematics.Realism.realistic() if args.latency is None else kinematics.Realism.realistic(args.latency)
+    defaults = OdometryModel.realistic()
+    odometry = OdometryModel.realistic(
+        wheel_scale_error=defaults.wheel_scale_error if args.odom_scale_error is None else args.odom_scale_error,
+        slip_noise=defaults.slip_noise if args.odom_slip is None else args.odom_slip)
+    return realism, LidarModel.realistic(args.lidar_driver or "lds01"), odometry
+
+
+def run_robot(args: argparse.Namespace) -> int:
     from sim.robot_node import VirtualRobot
 
     world = load_world(args.world)
+    realism, scanner, odometry = robot_models(args)
     shutdown = Shutdown()
     session = open_session(zenoh_options(args))
     robot = VirtualRobot(world, session, args.namespace, speed=args.speed, seed=args.seed, spawn=args.spawn,
-                         realism=kinematics.Realism(wheel_saturation=True, acceleration_limit=True, motor_noise=True)
-                         if args.realism else None)
+                         realism=realism, scanner=scanner, odometry=odometry)
     on_tick = None
     if args.camera:
         camera = CameraPublisher(world, session, args, seed=args.seed)
 
         def on_tick(t: float) -> None:
-            s = robot.state
+            s = robot.state  # the truth, never the drifting odometry
             camera.maybe_publish(t, [(s.x, s.y, s.yaw, args.marker_id, s.v, s.w)])
 
     name = args.namespace or "(no namespace)"
-    print(f"virtual robot {name} in {world.name} at {robot.pose()}, speed x{args.speed}"
+    models = ("ideal sensor and actuation" if args.ideal else
+              f"realistic: lidar driver {scanner.driver}, latency {realism.latency:g} s, "
+              f"odometry scale error +-{odometry.wheel_scale_error:g}, slip {odometry.slip_noise:g}")
+    print(f"virtual robot {name} in {world.name} at {robot.pose()}, speed x{args.speed}, {models}"
           f"{', camera on' if args.camera else ''}; ready", flush=True)
     try:
         robot.run(shutdown, on_tick=on_tick)
@@ -101,18 +126,21 @@ def run_robot(args: argparse.Namespace) -> int:
     return 0
 
 
-class _OdomFollower:
-    """Latest ground-truth odometry of each robot, extrapolated to the render time."""
+class _TruthFollower:
+    """Latest ground-truth pose of each robot (``arena/NS/sim/truth``, not the drifting ``odom``),
+    extrapolated to the render time."""
 
     def __init__(self, session, robots: list[tuple[str, int]]) -> None:
         self._lock = threading.Lock()
         self.latest: dict[str, codecs.Odom2D] = {}
         self.markers = dict(robots)
-        self._subs = [subscribe(session, keys.odom(ns), codecs.decode_odom, self._on_odom) for ns, _ in robots]
+        self._subs = [subscribe(session, keys.sim_truth(ns), codecs.decode_odom,
+                                lambda _key, truth, ns=keys.check_namespace(ns): self._on_truth(ns, truth))
+                      for ns, _ in robots]
 
-    def _on_odom(self, key: str, odom: codecs.Odom2D) -> None:
+    def _on_truth(self, ns: str, truth: codecs.Odom2D) -> None:
         with self._lock:
-            self.latest[keys.namespace_of(key, "odom")] = odom
+            self.latest[ns] = truth
 
     def poses(self, t: float):
         from sim.kinematics import integrate
@@ -133,7 +161,7 @@ def run_camera(args: argparse.Namespace) -> int:
     world = load_world(args.world)
     shutdown = Shutdown()
     session = open_session(zenoh_options(args))
-    follower = _OdomFollower(session, args.robot)
+    follower = _TruthFollower(session, args.robot)
     camera = CameraPublisher(world, session, args, seed=args.seed)
     clock = SimClock(args.speed)
     print(f"camera over {world.name} rendering {', '.join(ns or '(none)' for ns, _ in args.robot)}; ready", flush=True)

@@ -1,12 +1,32 @@
 """The virtual robot: a TurtleBot3 Burger with a Zenoh bridge, as far as the rest of the system can tell.
 
-It subscribes ``cmd_vel``, publishes a 360-beam ``scan`` at 5 Hz and ground-truth ``odom`` at 30 Hz, stops
+It subscribes ``cmd_vel``, publishes a 360-beam ``scan`` at 5 Hz and wheel odometry ``odom`` at 30 Hz, stops
 when no command arrived for 0.5 s (as the real robot's motor timeout does), stops on collision and reports
 it on ``arena/NS/sim/event``, and can be reset to its spawn or a given pose through the ``arena/NS/sim/reset``
-queryable, so the evaluation service can run whole sessions without a person.
+queryable, so the evaluation service can run whole sessions without a person. The ground truth goes out on
+the simulation-only key ``arena/NS/sim/truth`` (what the simulated camera renders).
+
+By default it behaves like the real robot as far as that is modelled (``arena sim robot``; ``--ideal`` gives
+the paper's simulator: an exact, instantaneous scanner at the robot centre, commands applied as sent, exact
+odometry):
+
+* scan: :meth:`sim.lidar.LidarModel.realistic` (range limits, distance-dependent noise, dropouts, the rear
+  mount, the 0.2 s sweep; see ``sim/lidar.py`` for the sources), each beam cast from the interpolated true
+  pose at that beam's measurement time (a short history of the 30 Hz physics ticks), no return published as
+  0.0 (``lds01``: what ``hls_lfcd_lds_driver`` publishes) or inf (``rep117``). ``range_min``/``range_max`` in
+  the message are the model's (0.12 m / 3.5 m, LDS-01 datasheet). Stamp: the last beam's time (the LDS-01
+  driver stamps a scan once it has read the whole revolution).
+* actuation: :meth:`sim.kinematics.Realism.realistic`: a command takes effect ``latency`` s after it arrived
+  (0.05 s by default: Zenoh bridge, DDS and the OpenCR's serial link; a queue of timestamped commands, the
+  tick split where one takes effect), the firmware's clamp (0.22 m/s, 2.84 rad/s, then each wheel to
+  0.22 m/s), the acceleration limit and motor noise (only while the wheels turn: a robot at rest stays put).
+  The 0.5 s motor timeout counts from when a command takes effect, as the firmware sees it.
+* odometry: :class:`OdometryModel`: ``odom`` integrates the wheels' travel as the encoders report it, each
+  wheel off by a per-robot scale error (its effective radius is not the nominal 0.033 m) and by slip noise, so
+  it drifts from the truth; a reset puts it back on the truth.
 
 Time: the simulation clock runs ``speed`` times faster than the wall clock (see :class:`SimClock`), so at
-``--speed 1`` message stamps are ordinary epoch times. The command timeout is simulated time as well.
+``--speed 1`` message stamps are ordinary epoch times. The command timeout and latency are simulated time too.
 """
 
 from __future__ import annotations
@@ -17,6 +37,8 @@ import math
 import os
 import threading
 import time
+import zlib
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +54,42 @@ log = logging.getLogger(__name__)
 ODOM_HZ = 30.0
 SCAN_HZ = 5.0
 CMD_TIMEOUT = 0.5
+HISTORY = 16  # physics ticks of pose history kept for the scan's sweep (0.5 s at 30 Hz; a sweep takes 0.2 s)
+MAX_PENDING = 256  # commands waiting out their latency (about 5 s of a 50 Hz flood at 1 s latency)
+
+
+@dataclass(frozen=True)
+class OdometryModel:
+    """How the Burger's wheel odometry departs from the truth.
+
+    ``turtlebot3_node`` integrates the wheel encoders with the nominal wheel radius (0.033 m) and separation
+    (0.160 m). A real wheel's effective radius differs (tyre wear and compression, manufacturing), so each wheel's
+    reported travel is off by a fixed factor; Borenstein & Feng's UMBmark (1996) puts such wheel-diameter errors
+    of uncalibrated differential-drive robots at a fraction of a percent to about one percent, hence the default:
+    each robot's two factors are drawn uniformly within +-``wheel_scale_error`` (per robot: from the seed and the
+    namespace). Slip adds zero-mean noise of ``slip_noise`` times each wheel's travel in every physics tick (an
+    estimate: no published figure for the Burger)."""
+
+    wheel_scale_error: float = 0.0  # max relative error of each wheel's reported travel (uniform, per robot)
+    slip_noise: float = 0.0  # std of each wheel's relative travel error per physics tick (1/30 s)
+
+    def __post_init__(self):
+        for name in ("wheel_scale_error", "slip_noise"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0 <= value < 0.5):
+                raise ValueError(f"OdometryModel.{name} must be in [0, 0.5), got {value}")
+
+    @classmethod
+    def ideal(cls) -> "OdometryModel":
+        return cls()
+
+    @classmethod
+    def realistic(cls, wheel_scale_error: float = 0.01, slip_noise: float = 0.02) -> "OdometryModel":
+        return cls(wheel_scale_error=wheel_scale_error, slip_noise=slip_noise)
+
+    @property
+    def is_ideal(self) -> bool:
+        return self.wheel_scale_error == 0 and self.slip_noise == 0
 
 
 @dataclass
@@ -71,24 +129,42 @@ class SimClock:
 
 
 class VirtualRobot:
-    """Physics, sensors and the Zenoh interface of one simulated robot."""
+    """Physics, sensors and the Zenoh interface of one simulated robot.
+
+    ``realism``, ``scanner`` and ``odometry`` default to the realistic models (:meth:`Realism.realistic`,
+    :meth:`LidarModel.realistic` with the LDS-01 driver, :meth:`OdometryModel.realistic`); pass
+    ``Realism()``, ``LidarModel.ideal()`` and ``OdometryModel.ideal()`` for the paper's simulator."""
 
     def __init__(self, world: World, session, namespace: str = "", *, speed: float = 1.0, seed: int = 0,
-                 realism: kinematics.Realism | None = None, spawn: tuple[float, float, float] | None = None) -> None:
+                 realism: kinematics.Realism | None = None, scanner: lidar.LidarModel | None = None,
+                 odometry: OdometryModel | None = None, spawn: tuple[float, float, float] | None = None) -> None:
         self.world, self.ns = world, keys.check_namespace(namespace)
         self.session, self.clock = session, SimClock(speed)
-        self.rng = np.random.default_rng(seed)
-        self.drive = kinematics.Drive(1, realism or kinematics.Realism(), dt=1.0 / ODOM_HZ)
+        self.realism = kinematics.Realism.realistic() if realism is None else realism
+        self.scanner = lidar.LidarModel.realistic() if scanner is None else scanner
+        self.odometry = OdometryModel.realistic() if odometry is None else odometry
+        motor, sensor, slip = np.random.SeedSequence(seed).spawn(3)
+        self.rng = np.random.default_rng(sensor)  # lidar noise and dropouts
+        self._motor_rng = np.random.default_rng(motor)
+        self._slip_rng = np.random.default_rng(slip)
+        # each robot's wheels: its own scale errors (right, left), from the seed and its namespace
+        calibration = np.random.default_rng([seed, zlib.crc32(self.ns.encode())])
+        self.wheel_scale = 1.0 + calibration.uniform(-1, 1, 2) * self.odometry.wheel_scale_error
+        self.drive = kinematics.Drive(1, self.realism, dt=1.0 / ODOM_HZ)
         self.obstacles = Obstacles.of(world)
         self.spawn = spawn or (world.spawn.x, world.spawn.y, world.spawn.yaw)
-        self.state = RobotState(*self.spawn)
+        self.state = RobotState(*self.spawn)  # the truth
+        self.odom = RobotState(*self.spawn)  # what the wheel encoders make of it
+        self._history: deque[tuple[float, float, float, float]] = deque(maxlen=HISTORY)  # (t, x, y, yaw) truth
         self._lock = threading.Lock()
-        self._cmd = (0.0, 0.0)
-        self._cmd_time = -math.inf
+        self._pending: deque[tuple[float, tuple[float, float]]] = deque(maxlen=MAX_PENDING)  # (effect time, twist)
+        self._cmd = (0.0, 0.0)  # the command in force
+        self._cmd_time = -math.inf  # when it took effect
         self.commands_received = 0
         self._commanded = False  # were commands fresh at the last step (to report the timeout once)
         self._pub_scan = session.declare_publisher(keys.scan(self.ns))
         self._pub_odom = session.declare_publisher(keys.odom(self.ns))
+        self._pub_truth = session.declare_publisher(keys.sim_truth(self.ns))
         self._pub_event = session.declare_publisher(keys.sim_event(self.ns))
         self._subs = [subscribe(session, keys.cmd_vel(self.ns), codecs.decode_twist, self._on_cmd)]
         self._reset_q = session.declare_queryable(keys.sim_reset(self.ns), self._on_reset)
@@ -97,7 +173,7 @@ class VirtualRobot:
     # --- inputs ---------------------------------------------------------------------------------------
     def _on_cmd(self, _key: str, twist: tuple[float, float]) -> None:
         with self._lock:
-            self._cmd, self._cmd_time = twist, self.clock.now()
+            self._pending.append((self.clock.now() + self.realism.latency, twist))
             self.commands_received += 1
 
     def _on_reset(self, query) -> None:
@@ -120,8 +196,12 @@ class VirtualRobot:
             query.reply(keys.sim_reset(self.ns), json.dumps({"ok": False, "error": str(exc)}))
 
     def reset(self, pose: tuple[float, float, float]) -> None:
+        """Put the robot (truth and odometry) at ``pose``, at rest, with no command in force or pending."""
         with self._lock:
             self.state = RobotState(*pose)
+            self.odom = RobotState(*pose)
+            self._history.clear()
+            self._pending.clear()
             self._cmd, self._cmd_time = (0.0, 0.0), -math.inf
             self.drive.stop([0])
         self._event("reset", pose=list(pose))
@@ -130,41 +210,111 @@ class VirtualRobot:
         self._pub_event.put(json.dumps({"type": kind, "t": self.clock.now(), **fields}))
 
     # --- physics and sensors --------------------------------------------------------------------------
+    def _segments(self, t0: float, t1: float) -> list[tuple[float, float, tuple[float, float], float]]:
+        """The tick (t0, t1] cut where queued commands take effect: [(start, end, command, effect time)].
+        Call with the lock held."""
+        out = []
+        start = t0
+        while self._pending and self._pending[0][0] <= t1:
+            effect, twist = self._pending.popleft()
+            if effect > start:
+                out.append((start, effect, self._cmd, self._cmd_time))
+                start = effect
+            self._cmd, self._cmd_time = twist, effect
+        out.append((start, t1, self._cmd, self._cmd_time))
+        return out
+
+    def _apply(self, command: tuple[float, float], dt: float) -> tuple[float, float]:
+        """Applied (v, w) over ``dt`` seconds for a command (the firmware, acceleration limit, motor noise)."""
+        drive = self.drive
+        drive.dt = dt  # the acceleration limit over this span
+        noise = None
+        if drive.noise_channels:
+            at_rest = command == (0.0, 0.0) and not np.any(drive.velocity)
+            noise = (np.zeros((1, drive.noise_channels)) if at_rest  # stopped motors do not jitter
+                     else self._motor_rng.standard_normal((1, drive.noise_channels)))
+        v, w = drive.apply(np.array([command[0]], dtype=float), np.array([command[1]], dtype=float), noise)
+        return float(v[0]), float(w[0])
+
+    def _odometry(self, pose: tuple[float, float, float], v: float, w: float, dt: float) -> tuple[float, float, float, float, float]:
+        """Odometry pose and twist after the wheels drove (v, w) for ``dt``, as the encoders report it."""
+        half = w * self.realism.wheel_separation / 2
+        travel = np.array([v + half, v - half]) * dt * self.wheel_scale  # right, left
+        if self.odometry.slip_noise and np.any(travel):
+            travel = travel * (1.0 + self.odometry.slip_noise * self._slip_rng.standard_normal(2))
+        v_o = float(travel.sum() / 2 / dt)
+        w_o = float((travel[0] - travel[1]) / self.realism.wheel_separation / dt)
+        x, y, yaw = kinematics.integrate(np.array(pose), v_o, w_o, dt)
+        return float(x), float(y), float(yaw), v_o, w_o
+
     def step(self, t: float, dt: float) -> None:
         """Advance the physics by ``dt`` simulated seconds, ending at time ``t``."""
+        events = []
         with self._lock:
-            s = self.state
-            fresh = t - self._cmd_time <= CMD_TIMEOUT
-            v_cmd, w_cmd = self._cmd if (fresh and not s.collided) else (0.0, 0.0)
+            s, o = self.state, self.odom
+            fresh = False
+            for start, end, command, since in self._segments(t - dt, t):
+                span = end - start
+                if span <= 0:
+                    continue
+                fresh = end - since <= CMD_TIMEOUT
+                v_cmd, w_cmd = command if (fresh and not s.collided) else (0.0, 0.0)
+                v, w = self._apply((v_cmd, w_cmd), span)
+                if s.collided:
+                    continue
+                x, y, yaw = kinematics.integrate(np.array([s.x, s.y, s.yaw]), v, w, span)
+                clearance = float(self.obstacles.clearance(np.array([[x, y]]))[0])
+                if clearance < kinematics.ROBOT_RADIUS:
+                    s = RobotState(s.x, s.y, s.yaw, 0.0, 0.0, collided=True)
+                    o = RobotState(o.x, o.y, o.yaw, 0.0, 0.0)
+                    self.drive.stop([0])
+                    events.append(("collision", {"pose": [s.x, s.y, s.yaw], "clearance": clearance}))
+                    continue
+                s = RobotState(float(x), float(y), float(yaw), v, w)
+                o = (RobotState(s.x, s.y, s.yaw, v, w) if self.odometry.is_ideal  # exact: the truth itself
+                     else RobotState(*self._odometry((o.x, o.y, o.yaw), v, w, span)))
+            self.state, self.odom = s, o
+            if not self._history or t > self._history[-1][0]:
+                self._history.append((t, s.x, s.y, s.yaw))
         if self._commanded and not fresh:
             print(f"no command for {CMD_TIMEOUT} s: stopping", flush=True)
-            self._event("command_timeout")
+            events.append(("command_timeout", {}))
         self._commanded = fresh
-        noise = self.rng.standard_normal((1, self.drive.noise_channels)) if self.drive.noise_channels else None
-        v, w = (float(a[0]) for a in self.drive.apply(np.array([v_cmd]), np.array([w_cmd]), noise))
-        x, y, yaw = kinematics.integrate(np.array([s.x, s.y, s.yaw]), v, w, dt)
-        clearance = float(self.obstacles.clearance(np.array([[x, y]]))[0])
-        with self._lock:
-            if self.state is not s:  # reset while we computed
-                return
-            if clearance < kinematics.ROBOT_RADIUS and not s.collided:
-                self.state = RobotState(s.x, s.y, s.yaw, 0.0, 0.0, collided=True)
-                self.drive.stop([0])
-                self._event("collision", pose=[s.x, s.y, s.yaw], clearance=clearance)
-            elif not s.collided:
-                self.state = RobotState(float(x), float(y), float(yaw), v, w)
+        for kind, fields in events:
+            self._event(kind, **fields)
 
     def publish_odom(self, t: float) -> None:
-        s = self.state
-        self._pub_odom.put(codecs.encode_odom(s.x, s.y, s.yaw, s.v, s.w, t))
+        """``odom`` (the wheel odometry) and the truth on ``arena/NS/sim/truth``."""
+        with self._lock:
+            s, o = self.state, self.odom
+        self._pub_odom.put(codecs.encode_odom(o.x, o.y, o.yaw, o.v, o.w, t))
+        self._pub_truth.put(codecs.encode_odom(s.x, s.y, s.yaw, s.v, s.w, t, frame_id="map"))
+
+    def beam_poses(self, t: float) -> np.ndarray:
+        """True poses at each beam's measurement time for a scan ending at ``t``: (n_beams, 3), interpolated in
+        the tick history (before the history starts, e.g. just after a reset, its first pose); (3,) for a
+        scanner without a sweep."""
+        with self._lock:
+            history = list(self._history)
+            s = self.state
+        if self.scanner.sweep_time <= 0 or len(history) < 2:
+            return np.array([s.x, s.y, s.yaw])
+        ts, xs, ys, yaws = (np.array(c) for c in zip(*history))
+        times = t - self.scanner.beam_lags()
+        yaw = np.interp(times, ts, np.unwrap(yaws))
+        return np.column_stack([np.interp(times, ts, xs), np.interp(times, ts, ys), kinematics.wrap_angle(yaw)])
 
     def publish_scan(self, t: float) -> None:
-        s = self.state
-        ranges = lidar.scan(self.obstacles, np.array([s.x, s.y, s.yaw]), self.rng)
-        self._pub_scan.put(codecs.encode_scan(ranges, t, range_min=lidar.LDS01.range_min,
-                                              range_max=lidar.LDS01.range_max, scan_time=1.0 / SCAN_HZ))
+        model = self.scanner
+        poses = self.beam_poses(t)
+        noise = (self.rng.standard_normal((1, model.n_beams, model.noise_channels), dtype=np.float32)
+                 if model.noise_channels else None)
+        ranges = lidar.sense(self.obstacles, poses[None], model, None, noise)[0]
+        self._pub_scan.put(codecs.encode_scan(ranges, t, range_min=model.range_min, range_max=model.range_max,
+                                              scan_time=1.0 / SCAN_HZ))
 
     def pose(self) -> tuple[float, float, float]:
+        """The true pose."""
         s = self.state
         return s.x, s.y, s.yaw
 
@@ -189,6 +339,7 @@ class VirtualRobot:
 
     def close(self) -> None:
         with self._lock:
+            self._pending.clear()
             self._cmd, self._cmd_time = (0.0, 0.0), -math.inf
         self._alive.undeclare()
         self._reset_q.undeclare()

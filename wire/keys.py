@@ -104,6 +104,12 @@ def sim_event(ns: str = "") -> str:
     return _own(ns, "sim", "event")
 
 
+def sim_truth(ns: str = "") -> str:
+    """The virtual robot's ground-truth pose and velocity (nav_msgs/Odometry CDR, frame ``map``, every physics
+    tick). Simulation only: the simulated camera renders from it; ``odom`` is the drifting wheel odometry."""
+    return _own(ns, "sim", "truth")
+
+
 def sim_reset(ns: str = "") -> str:
     """Queryable: reset the virtual robot to its spawn or to a pose given as JSON {"x","y","yaw"}."""
     return _own(ns, "sim", "reset")
