@@ -28,13 +28,28 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     e = sub.add_parser("evaluate", help="evaluate a model with the paper's protocol (Table I, Fig. 5)",
                        description="Runs each of the world's evaluation goals --trials times from the jittered "
-                                   "spawn and prints a Table-I row; writes evaluation.json and trajectories.png.")
+                                   "spawn and prints a Table-I row; writes evaluation.json and trajectories.png. "
+                                   "By default under the realistic LDS-01 and actuation models (--ideal: the "
+                                   "paper's ideal simulator) with starts jittered by +-0.25 m and +-30 deg.")
     e.add_argument("--model", required=True, help="model file, run directory or shipped name (e.g. ddqn_stage2)")
-    e.add_argument("--world", required=True, help="shipped world name or YAML path")
+    where = e.add_mutually_exclusive_group(required=True)
+    where.add_argument("--world", help="shipped world name or YAML path")
+    where.add_argument("--worlds", metavar="SET",
+                       help="several worlds, reported per world and overall: 'held-out' (the 20 committed generated "
+                            "worlds plus stage1-4), 'validation' (20 generated arenas for choosing a training "
+                            "snapshot), 'stages' (stage1-3), or comma-separated names or paths")
     e.add_argument("--trials", type=int, default=25, help="trials per evaluation goal (default 25)")
     e.add_argument("--epsilon", type=float, default=0.0,
                    help="exploration during evaluation (default 0; 0.1 is the released code's test protocol)")
     e.add_argument("--seed", type=int, default=0, help="seed of the spawn jitter and exploration (default 0)")
+    e.add_argument("--jitter", nargs=2, type=float, metavar=("METRES", "DEGREES"), default=[0.25, 30.0],
+                   help="uniform start jitter, +- metres and +- degrees (default 0.25 30; the earlier 0.05 5.7 made "
+                        "the trials of a goal near duplicates)")
+    e.add_argument("--ideal", action="store_true", help="the paper's ideal sensor and actuation instead of the "
+                                                        "realistic LDS-01 and Burger models")
+    e.add_argument("--latency", type=float, metavar="S", help="command latency in seconds (default 0.05; realistic only)")
+    e.add_argument("--dropout", type=float, metavar="P", help="per-beam no-return probability (default 0.01)")
+    e.add_argument("--noise", type=float, default=1.0, metavar="X", help="range noise multiplier (default 1)")
     e.add_argument("--out", metavar="DIR", help="where evaluation.json and trajectories.png go "
                                                 "(default artifacts/evaluate/MODEL_WORLD)")
     e.add_argument("--json", metavar="FILE", help="also write the row as JSON to FILE (for scripts)")

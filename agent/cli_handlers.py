@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import json
 import shlex
 import signal
@@ -56,31 +57,49 @@ def train_command(args: argparse.Namespace) -> int:
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
-    from agent.evaluate import evaluation_row, format_row, run_trials
+    from agent.evaluate import Conditions, evaluate_worlds, format_row, format_worlds
     from agent.model_file import load_model
     from agent.networks import configure_torch_for_cpu
     from agent.plots import plot_trajectories
     from agent.train import task_config
-    from sim.world import load_world
+    from sim.procgen import world_set
 
+    if args.jitter[0] < 0 or args.jitter[1] < 0:
+        raise ValueError(f"--jitter must be >= 0, got {args.jitter}")
+    if args.dropout is not None and not 0 <= args.dropout <= 1:
+        raise ValueError(f"--dropout must be a probability in [0, 1], got {args.dropout}")
+    if args.latency is not None and not 0 <= args.latency <= 1:
+        raise ValueError(f"--latency must be in [0, 1] s, got {args.latency}")
+    if args.latency is not None and args.ideal:
+        raise ValueError("--latency applies to the realistic actuation model, not with --ideal")
+    if not args.noise >= 0:
+        raise ValueError(f"--noise must be >= 0, got {args.noise}")
     configure_torch_for_cpu(1)
     model = load_model(args.model)
-    world = load_world(args.world)
+    worlds = world_set(args.worlds or args.world)
     task = task_config(model.metadata.get("task", "paper"))
-    trials = run_trials(model, world, task, trials=args.trials, epsilon=args.epsilon, seed=args.seed)
-    row = evaluation_row(trials, world.evaluation_goals, task.dt, model=model.source, algorithm=model.algorithm,
-                         trained_on=model.world, world=world.name, epsilon=args.epsilon, seed=args.seed,
-                         trials_per_goal=args.trials)
-    print(format_row(row))
-    out = Path(args.out) if args.out else _default_evaluation_dir(Path(model.source), world.name)
+    conditions = Conditions(ideal=args.ideal, latency=args.latency, dropout=args.dropout, noise=args.noise)
+    jitter = (args.jitter[0], math.radians(args.jitter[1]))
+    context = dict(model=model.source, algorithm=model.algorithm, trained_on=model.world, epsilon=args.epsilon,
+                   seed=args.seed, trials_per_goal=args.trials, conditions=conditions.describe(),
+                   jitter=[args.jitter[0], args.jitter[1]])
+    rows, overall, trials_of = evaluate_worlds(model, worlds, task, args.trials, args.epsilon, args.seed, conditions,
+                                               jitter, context)
+    name = args.worlds or worlds[0].name
+    print(format_row(rows[0]) if args.world else format_worlds(rows, overall))
+    result = rows[0] if args.world else {**overall, "worlds": rows}
+    out = Path(args.out) if args.out else _default_evaluation_dir(Path(model.source), name)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "evaluation.json").write_text(json.dumps(row, indent=2) + "\n")
-    trials_for_plot = [{"goal_index": t.goal_index, "outcome": t.outcome, "path": t.path} for t in trials]
-    plot_trajectories(world, world.evaluation_goals, trials_for_plot, out / "trajectories.png", task.goal_radius,
-                      title=f"{model.algorithm.upper()} on {world.name}: {100 * row['success_rate']:.0f} % success")
+    (out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
+    for world in worlds:
+        trials_for_plot = [{"goal_index": t.goal_index, "outcome": t.outcome, "path": t.path} for t in trials_of[world.name]]
+        row = next(r for r in rows if r["world"] == world.name)
+        png = out / ("trajectories.png" if args.world else f"trajectories_{world.name}.png")
+        plot_trajectories(world, world.evaluation_goals, trials_for_plot, png, task.goal_radius,
+                          title=f"{model.algorithm.upper()} on {world.name}: {100 * row['success_rate']:.0f} % success")
     if args.json:
-        Path(args.json).write_text(json.dumps(row, indent=2) + "\n")
-    print(f"wrote {out / 'evaluation.json'} and {out / 'trajectories.png'}")
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n")
+    print(f"wrote {out / 'evaluation.json'} and the trajectory plots in {out}")
     return 0
 
 

@@ -18,8 +18,13 @@ evaluation does; with the fast preset's short budget that gave the more direct p
 * ``general``: for arenas the policy never saw. ``world = "generated"``: episodes in procedurally generated
   arenas (``sim.procgen``, a fresh arena every few hundred steps, random starts and headings), the realistic
   LDS-01 and actuation models (``sim.lidar``, ``sim.kinematics``) randomised per episode (latency 0-0.2 s,
-  range noise x0.5-2, dropout 0-10 %, motor noise x0.5-2); the fast preset's learner with a bigger replay
-  and a slower epsilon decay for the longer run.
+  range noise x0.5-2, dropout 0-10 %, motor noise x0.5-2); the nearest return of each 15 deg sector as the
+  24 ranges (``sector_min``: thin walls and small cylinders between two beams stay visible; the stage presets
+  keep the paper's single beams); the fast preset's learner with a bigger replay
+  and a slower epsilon decay for the longer run. A copy of the policy goes to ``snapshots/`` every 1000
+  episodes: the shipped model is the snapshot that does best on the *validation* arenas (``arena evaluate
+  --worlds validation``; their own seed family, neither trained on nor held out), since DQN's success
+  oscillates during training and the last policy is not the best one.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ from dataclasses import asdict, dataclass, replace
 from agent.exploration import EpsilonSchedule
 from agent.learner import LearnerConfig
 from agent.networks import NETWORKS, NetworkSpec
+from domain.scan import REDUCTIONS
 
 PRESETS = ("fast", "paper", "released", "general")
 GENERATED = "generated"  # the world name that means "procedurally generated arenas"
@@ -59,6 +65,8 @@ class TrainConfig:
     continue_after_goal: bool = False      # after an arrival, drive on from there to a new goal (see below)
     sensors: str = "ideal"                 # lidar and actuation models: "ideal" (the paper's) or "realistic"
     randomise: bool = False                # draw the sensor and actuation parameters per episode
+    snapshot_every: int = 0                # episodes between copies of the policy in snapshots/ (0: none)
+    observation: str = "beam"              # scan reduction to 24 ranges: "beam" or "sector_min" (domain.scan)
     checkpoint_every_s: float = 120.0      # wall-clock seconds between checkpoints
     command: str = ""                      # the command line that started the run (for the model file)
 
@@ -67,6 +75,8 @@ class TrainConfig:
             raise ValueError(f"unknown preset {self.preset!r}: expected one of {', '.join(PRESETS)}")
         if self.sensors not in SENSOR_MODELS:
             raise ValueError(f"unknown sensor models {self.sensors!r}: expected one of {', '.join(SENSOR_MODELS)}")
+        if self.observation not in REDUCTIONS:
+            raise ValueError(f"unknown observation {self.observation!r}: expected one of {', '.join(REDUCTIONS)}")
         if self.task not in ("paper", "released"):
             raise ValueError(f"unknown task rules {self.task!r}: expected 'paper' or 'released'")
         for name in ("episodes", "n_envs", "batch_size", "replay_size", "transitions_per_update"):
@@ -122,5 +132,6 @@ def preset_config(preset: str, *, algo: str, world: str, episodes: int | None = 
     )
     if preset == "fast":
         return fast
-    return replace(fast, world=GENERATED, sensors="realistic", randomise=True, replay_size=500_000,
+    return replace(fast, world=GENERATED, sensors="realistic", randomise=True, replay_size=500_000, snapshot_every=1000,
+                   observation="sector_min",
                    epsilon=EpsilonSchedule(start=1.0, end=0.05, decay=0.9995))

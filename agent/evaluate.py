@@ -1,6 +1,10 @@
 """The paper's evaluation protocol: each of a world's evaluation goals, ``trials`` times, from the jittered
 spawn, one episode per trial, with a greedy (``epsilon = 0``) or epsilon-greedy policy.
 
+Defaults are the ones a real trial is predicted by: the realistic LDS-01 and actuation models
+(:class:`Conditions`) and starts jittered by +-0.25 m and +-30 deg (:data:`DEFAULT_JITTER`), so the trials
+of one goal are distinct runs, not near duplicates of one.
+
 All trials run at once as copies of one batched env (copy k aims at goal ``k // trials``). Episode time is
 simulated seconds (steps x dt). Time and path length are averaged over *successful* trials, as Table I
 reports the time to reach the goal.
@@ -8,14 +12,47 @@ reports the time to reach the goal.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from agent.config import GENERATED
 from agent.exploration import epsilon_greedy
 from agent.metrics import OUTCOMES
-from agent.model_file import QModel, check_model
+from agent.model_file import QModel, check_model, reduction_of
+
+
+DEFAULT_JITTER = (0.25, math.radians(30))  # m, rad: uniform start jitter of an evaluation
+
+
+@dataclass(frozen=True)
+class Conditions:
+    """The sensor and actuation an evaluation runs under: the realistic models by default, ``ideal`` for the
+    paper's simulator; ``latency`` (s), ``dropout`` (per-beam probability) and ``noise`` (x the range noise)
+    override the realistic defaults (the robustness benchmark's axes)."""
+
+    ideal: bool = False
+    latency: float | None = None
+    dropout: float | None = None
+    noise: float = 1.0
+
+    def models(self):
+        from sim.kinematics import Realism
+        from sim.lidar import LidarModel
+
+        if self.ideal:
+            return LidarModel.ideal().scaled(self.noise, self.dropout), Realism()
+        realism = Realism.realistic() if self.latency is None else Realism.realistic(latency=self.latency)
+        return LidarModel.realistic().scaled(self.noise, self.dropout), realism
+
+    def describe(self) -> str:
+        parts = ["ideal sensor and actuation" if self.ideal else "realistic LDS-01 and actuation"]
+        parts += [f"latency {self.latency:g} s"] if self.latency is not None else []
+        parts += [f"dropout {self.dropout:.0%}"] if self.dropout is not None else []
+        parts += [f"noise x{self.noise:g}"] if self.noise != 1.0 else []
+        return ", ".join(parts)
 
 
 @dataclass
@@ -31,18 +68,22 @@ class Trial:
 
 
 def run_trials(model: QModel, world, task, trials: int = 25, epsilon: float = 0.0, seed: int = 0,
-               goals: list | None = None) -> list[Trial]:
-    """Play ``trials`` episodes per goal (default: the world's evaluation goals)."""
+               goals: list | None = None, conditions: Conditions = Conditions(),
+               jitter: tuple[float, float] = DEFAULT_JITTER, warn_other_world: bool = True) -> list[Trial]:
+    """Play ``trials`` episodes per goal (default: the world's evaluation goals); a model trained on another
+    shipped world is warned about unless ``warn_other_world`` is off."""
     from sim.vec_env import BatchedNavEnv
 
     if trials < 1:
         raise ValueError(f"--trials must be >= 1, got {trials}")
     if not 0.0 <= epsilon <= 1.0:
         raise ValueError(f"--epsilon must be in [0, 1], got {epsilon}")
-    check_model(model, task, world.name)
+    check_model(model, task, world.name if warn_other_world and model.world != GENERATED else None)
     goals = np.asarray(goals if goals is not None else world.evaluation_goals, dtype=float)
     n = len(goals) * trials
-    env = BatchedNavEnv(world, n_envs=n, task=task, seed=seed, eval_mode=True)
+    lidar, realism = conditions.models()
+    env = BatchedNavEnv(world, n_envs=n, task=task, seed=seed, eval_mode=True, jitter=jitter, lidar=lidar,
+                        realism=realism, observation=reduction_of(model))
     env.set_goals(np.repeat(goals, trials, axis=0))
     obs = env.reset()
     rng = np.random.default_rng(seed)
@@ -93,11 +134,18 @@ def _pm(mean: float | None, std: float | None) -> str:
     return "-" if mean is None else f"{mean:.1f} +- {std:.1f}"
 
 
+def _conditions_text(row: dict) -> str:
+    parts = [row["conditions"]] if row.get("conditions") else []
+    if row.get("jitter"):
+        parts.append(f"start jitter +-{row['jitter'][0]:g} m, +-{row['jitter'][1]:g} deg")
+    return "".join(f"; {p}" for p in parts)
+
+
 def format_row(row: dict) -> str:
     """A human-readable Table-I row, overall and per goal."""
     head = f"{'':18s} {'success':>8s} {'time (s)':>14s} {'collisions':>10s} {'timeouts':>8s} {'path (m)':>8s}"
     lines = [f"{row.get('algorithm', '?').upper()} on {row.get('world', '?')} "
-             f"({row['trials']} trials, epsilon {row.get('epsilon', 0)})", head]
+             f"({row['trials']} trials, epsilon {row.get('epsilon', 0)}{_conditions_text(row)})", head]
 
     def line(label: str, r: dict) -> str:
         path = "-" if r["path_length_mean"] is None else f"{r['path_length_mean']:.2f}"
@@ -108,3 +156,40 @@ def format_row(row: dict) -> str:
         lines.append(line(f"goal ({g['goal'][0]:g}, {g['goal'][1]:g})", g))
     lines.append(line("all", row))
     return "\n".join(lines)
+
+
+def format_worlds(rows: list[dict], overall: dict) -> str:
+    """One line per world and the overall line, for an evaluation over a set of worlds."""
+    head = f"{'world':18s} {'success':>8s} {'time (s)':>14s} {'collisions':>10s} {'timeouts':>8s}"
+    lines = [f"{overall.get('algorithm', '?').upper()} over {len(rows)} worlds "
+             f"({overall['trials']} trials, epsilon {overall.get('epsilon', 0)}{_conditions_text(overall)})", head]
+
+    def line(label: str, r: dict) -> str:
+        return (f"{label:18s} {100 * r['success_rate']:7.1f}% {_pm(r['episode_time_mean'], r['episode_time_std']):>14s} "
+                f"{r['collisions']:>10d} {r['timeouts']:>8d}")
+
+    lines += [line(r["world"], r) for r in rows]
+    lines.append(line("all", overall))
+    return "\n".join(lines)
+
+
+def evaluate_worlds(model: QModel, worlds: list, task, trials: int, epsilon: float, seed: int,
+                    conditions: Conditions = Conditions(), jitter: tuple[float, float] = DEFAULT_JITTER,
+                    context: dict | None = None):
+    """``(rows, overall, trials by world name)``: one evaluation row per world and the pooled summary."""
+    from tqdm import tqdm
+
+    import logging
+
+    rows, everything, trials_of = [], [], {}
+    if len(worlds) > 1 and model.world != GENERATED:
+        logging.getLogger(__name__).warning("%s was trained on %r; evaluating it on %d worlds", model.source,
+                                            model.world, len(worlds))
+    for world in tqdm(worlds, desc="evaluate", unit="world", disable=len(worlds) < 2, leave=False):
+        played = run_trials(model, world, task, trials=trials, epsilon=epsilon, seed=seed, conditions=conditions,
+                            jitter=jitter, warn_other_world=len(worlds) == 1)
+        trials_of[world.name] = played
+        everything += played
+        rows.append(evaluation_row(played, world.evaluation_goals, task.dt, **(context or {}), world=world.name))
+    overall = {**(context or {}), "world": ",".join(w.name for w in worlds), **summarise(everything, task.dt)}
+    return rows, overall, trials_of

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from agent.model_file import QModel, check_model
+from agent.model_file import QModel, check_model, reduction_of
 from domain.scan import observation_ranges
 from sim.task import observe
 from wire.codecs import Pose2DStamped, Scan
@@ -44,16 +44,19 @@ class Decision:
         return self.state == "holding"
 
 
-def observed_ranges(scan: Scan) -> np.ndarray:
+def observed_ranges(scan: Scan, reduction: str = "beam") -> np.ndarray:
     """The 24 ranges the policy observes: :func:`domain.scan.observation_ranges` with the scan's own
     ``angle_min``, ``angle_increment``, ``range_min`` and ``range_max`` (so a 0.0, inf or NaN reading, or one
-    outside the scan's limits, is no return and reads 3.5 m, as in training)."""
-    return observation_ranges(scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max)
+    outside the scan's limits, is no return and reads 3.5 m, as in training) and the model's reduction."""
+    return observation_ranges(scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min, scan.range_max,
+                              reduction)
 
 
-def state_vector(scan: Scan, pose: tuple[float, float, float], goal: tuple[float, float]) -> np.ndarray:
+def state_vector(scan: Scan, pose: tuple[float, float, float], goal: tuple[float, float],
+                 reduction: str = "beam") -> np.ndarray:
     """The 26-float observation (1, 26), exactly as the batched env builds it."""
-    return observe(observed_ranges(scan)[None], np.array([pose], dtype=float), np.array([goal], dtype=float))
+    return observe(observed_ranges(scan, reduction)[None], np.array([pose], dtype=float),
+                   np.array([goal], dtype=float))
 
 
 class LivePolicy:
@@ -62,6 +65,7 @@ class LivePolicy:
     def __init__(self, model: QModel, task, max_age: float = 0.5, use_tracker: bool = True, clock=time.monotonic):
         check_model(model, task)
         self.model, self.task, self.max_age, self.use_tracker, self.clock = model, task, max_age, use_tracker, clock
+        self.reduction = reduction_of(model)
         self._lock = threading.Lock()
         self.scan: tuple[float, Scan] | None = None
         self.pose: tuple[float, tuple[float, float, float]] | None = None
@@ -137,7 +141,7 @@ class LivePolicy:
             if self.goal_reached or distance < self.task.goal_radius:
                 self.goal_reached = True
                 return self._hold("goal reached", distance)
-        obs = state_vector(scan[1], pose[1], goal)
+        obs = state_vector(scan[1], pose[1], goal, self.reduction)
         with torch.inference_mode():
             action = int(self.model.network(torch.from_numpy(obs)).argmax(dim=1)[0])
         return Decision(self.task.linear_speed, self.task.actions[action], "driving", "", action, distance)

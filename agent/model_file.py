@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from agent.networks import NetworkSpec, build_q_network
+from domain.scan import REDUCTIONS
 
 log = logging.getLogger(__name__)
 
@@ -50,13 +51,19 @@ class QModel:
         return self.metadata["world"]
 
 
-def observation_spec() -> dict:
-    """What the 26 inputs are, as the simulator defines them (one definition: sim.lidar)."""
+def observation_spec(reduction: str = "beam") -> dict:
+    """What the 26 inputs are, as the simulator defines them (one definition: sim.lidar, domain.scan);
+    ``reduction`` says how a scan becomes the 24 ranges (domain.scan.REDUCTIONS)."""
     from sim import lidar
 
     return {"size": len(lidar.OBSERVED_BEAMS) + 2, "beams": [int(b) for b in lidar.OBSERVED_BEAMS],
-            "scan_beams": lidar.LDS01.n_beams, "range_max": float(lidar.LDS01.range_max),
+            "scan_beams": lidar.LDS01.n_beams, "range_max": float(lidar.LDS01.range_max), "reduction": reduction,
             "layout": "ranges (m), heading to goal (rad), distance to goal (m)"}
+
+
+def reduction_of(model: "QModel") -> str:
+    """How ``model`` reads a scan: ``beam`` for files written before the key existed (the stage models)."""
+    return model.metadata.get("observation", {}).get("reduction", "beam")
 
 
 def action_spec(task) -> dict:
@@ -119,7 +126,9 @@ def load_model(name_or_path: str | Path) -> QModel:
 def check_model(model: QModel, task, world_name: str | None = None) -> None:
     """Refuse ``model`` for ``task`` if observation, actions or network do not match; warn on another world."""
     meta, where = model.metadata, model.source or "model"
-    obs_now, obs_then = observation_spec(), meta.get("observation", {})
+    obs_now, obs_then = observation_spec(reduction_of(model)), meta.get("observation", {})
+    if obs_now["reduction"] not in REDUCTIONS:
+        raise ModelError(f"{where}: unknown observation reduction {obs_now['reduction']!r}")
     for key in ("size", "beams", "scan_beams", "range_max"):
         if obs_then.get(key) != obs_now[key]:
             raise ModelError(f"{where}: observation {key} is {obs_then.get(key)}, the task's is {obs_now[key]}")

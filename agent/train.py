@@ -31,6 +31,7 @@ from sim.vec_env import BatchedNavEnv
 from sim.world import load_world
 
 CONFIG, METRICS, CHECKPOINT, REPLAY, MODEL = "config.json", "episodes.csv", "checkpoint.pt", "replay.npz", "model.pt"
+SNAPSHOTS = "snapshots"  # model_EPISODES.pt every config.snapshot_every episodes
 
 
 def task_config(name: str) -> TaskConfig:
@@ -100,7 +101,7 @@ class Trainer:
         from arena import __version__
 
         c = self.config
-        return {"algorithm": c.algo, "world": c.world if c.generated else self.world.name, "sensors": c.sensors, "observation": observation_spec(),
+        return {"algorithm": c.algo, "world": c.world if c.generated else self.world.name, "sensors": c.sensors, "observation": observation_spec(c.observation),
                 "actions": action_spec(self.task), "network": c.network.to_dict(), "task": c.task,
                 "training": {"command": c.command, "seed": c.seed, "preset": c.preset,
                              "episodes": self.progress.episodes, "env_steps": self.progress.env_steps,
@@ -142,6 +143,8 @@ class Trainer:
                                                 round(p.wall_s, 2)))
                     self.success.add(outcome)
                     p.episodes += 1
+                    if c.snapshot_every and p.episodes % c.snapshot_every == 0:
+                        self._snapshot()
                     bar.update(1)
                     rate = (p.env_steps - steps_at_start) / max(time.monotonic() - started, 1e-9)
                     bar.set_postfix_str(f"success {self.success.rate:.0%} eps {epsilon:.3f} {rate:,.0f} steps/s")
@@ -154,6 +157,11 @@ class Trainer:
             metrics.close()
             bar.close()
         return p
+
+    def _snapshot(self) -> None:
+        folder = self.out / SNAPSHOTS
+        folder.mkdir(exist_ok=True)
+        save_model(folder / f"model_{self.progress.episodes:06d}.pt", self.learner.online, self.model_metadata())
 
     def _continue_from_goals(self, env, next_obs: np.ndarray, info: dict) -> None:
         """Copies that reached their goal start the next episode where they stand, with a new goal."""
@@ -193,9 +201,10 @@ def make_env(config: TrainConfig, world, task: TaskConfig, seed: int):
     realism = Realism.realistic() if realistic else Realism()
     randomisation = Randomisation() if config.randomise else None
     if config.generated:
-        return RotatingArenas(config.n_envs, task, seed, lidar=lidar, realism=realism, randomisation=randomisation)
+        return RotatingArenas(config.n_envs, task, seed, lidar=lidar, realism=realism, randomisation=randomisation,
+                              observation=config.observation)
     return BatchedNavEnv(world, n_envs=config.n_envs, task=task, seed=seed, lidar=lidar, realism=realism,
-                         randomisation=randomisation)
+                         randomisation=randomisation, observation=config.observation)
 
 
 class _RunningEpisodes:

@@ -24,13 +24,14 @@ class RotatingArenas:
 
     def __init__(self, n_envs: int, task: TaskConfig, seed: int, groups: int = 4, swap_every: int = 500,
                  lidar: LidarModel | None = None, realism: Realism | None = None,
-                 randomisation: Randomisation | None = Randomisation()):
+                 randomisation: Randomisation | None = Randomisation(), observation: str = "beam"):
         if n_envs % groups:
             raise ValueError(f"n_envs ({n_envs}) must be a multiple of groups ({groups})")
         self.n_envs, self.task, self.seed_, self.groups, self.swap_every = n_envs, task, seed, groups, swap_every
         self.lidar = lidar or LidarModel.realistic()
         self.realism = realism or Realism.realistic()
         self.randomisation = randomisation
+        self.observation = observation
         self.per_group = n_envs // groups
         self.arenas_made = 0
         self._envs = [self._new_env() for _ in range(groups)]
@@ -42,7 +43,7 @@ class RotatingArenas:
         world = procgen.training_world(self.seed_, k)
         return BatchedNavEnv(world, self.per_group, task=self.task, seed=self.seed_ * 1_000_003 + k * self.per_group,
                              lidar=self.lidar, realism=self.realism, randomisation=self.randomisation,
-                             random_starts=True)
+                             random_starts=True, observation=self.observation)
 
     @property
     def worlds(self) -> list:

@@ -165,23 +165,28 @@ OBSERVED_BEAMS = np.arange(0, 360, 360 // OBS_BEAMS)  # the 24 beams of the obse
 
 
 def sense(obstacles: "Obstacles", beam_poses: np.ndarray, lidar: LidarModel, beams: np.ndarray | None = None,
-          noise: np.ndarray | None = None, dropout: np.ndarray | None = None) -> np.ndarray:
+          noise: np.ndarray | None = None, dropout: np.ndarray | None = None,
+          spread: np.ndarray | None = None) -> np.ndarray:
     """Published ranges (N, K) float32 of beams ``beams`` (K,) (default all), each cast from the robot pose
     (x, y, yaw) at that beam's measurement time: ``beam_poses`` (N, K, 3), or (N, 3) when the robot stood
-    still (or the model has no sweep). ``noise``: (N, K, lidar.noise_channels) standard normals or None."""
+    still (or the model has no sweep). ``spread`` (g,): cast g rays at these angle offsets around each beam
+    instead of one (sharing its pose), giving (N, K * g) in angle order. ``noise``: standard normals
+    (N, K * g, lidar.noise_channels) or None."""
     offsets = lidar.offsets(beams)
-    k = len(offsets)
+    sub = np.zeros(1) if spread is None else np.asarray(spread, dtype=np.float64)
+    k, g = len(offsets), len(sub)
     beam_poses = np.asarray(beam_poses, dtype=np.float64)
-    probe = [0.0, _INCIDENCE_STEP] if lidar.needs_incidence and noise is not None else [0.0]
+    probe = np.array([0.0, _INCIDENCE_STEP] if lidar.needs_incidence and noise is not None else [0.0])
     yaws = beam_poses[..., 2]
     origins = beam_poses[..., :2] + lidar.mount_x * np.stack([np.cos(yaws), np.sin(yaws)], axis=-1)
-    if beam_poses.ndim == 2:  # one origin per robot: every beam from it
-        rays = (offsets[None, :] + np.asarray(probe)[:, None]).reshape(-1)
-        cast = obstacles.cast(origins, yaws, rays).reshape(len(origins), len(probe), k).transpose(0, 2, 1)
+    if beam_poses.ndim == 2:  # one origin per robot: every ray from it
+        rays = ((offsets[:, None] + sub[None, :]).reshape(-1)[None, :] + probe[:, None]).reshape(-1)
+        cast = obstacles.cast(origins, yaws, rays).reshape(len(origins), len(probe), k * g).transpose(0, 2, 1)
     else:  # one origin per beam (a sweep)
         n = beam_poses.shape[0]
-        cast = obstacles.cast(origins.reshape(-1, 2), (yaws + offsets).reshape(-1), np.asarray(probe))
-        cast = cast.reshape(n, k, len(probe))
+        rays = (sub[None, :] + probe[:, None]).reshape(-1)
+        cast = obstacles.cast(origins.reshape(-1, 2), (yaws + offsets).reshape(-1), rays)
+        cast = cast.reshape(n, k, len(probe), g).transpose(0, 1, 3, 2).reshape(n, k * g, len(probe))
     distances = cast[..., 0]
     incidence = None
     if len(probe) == 2:

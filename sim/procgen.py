@@ -5,10 +5,11 @@ boxes, slanted walls), a random spawn and four evaluation goals near the corners
 only when every point with the goals' clearance (0.3 m) lies in one connected piece of the space the robot
 fits through (clearance >= ROBOT_RADIUS + 0.05 m on a 5 cm grid): then a free path joins any start to any
 goal. Generation is deterministic for its seed sequence; training worlds draw from ``(TRAINING, run seed,
-k)`` and the committed held-out worlds from ``(HELD_OUT, i)``, so the two can never coincide.
+k)``, the committed held-out worlds from ``(HELD_OUT, i)`` and the validation arenas (for choosing a
+training snapshot) from ``(VALIDATION, i)``, so no two sets can coincide.
 
 ``arena worlds generate --out DIR --count 20`` writes a held-out set; the committed one lies in
-``sim/worlds/held_out/``.
+``sim/worlds/held_out/`` (``arena evaluate --worlds held-out`` runs it plus stage1-4).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from scipy import ndimage
 from sim.kinematics import ROBOT_RADIUS
 from sim.world import WORLDS_DIR, World, load_world, parse_world
 
-TRAINING, HELD_OUT = 1, 2  # first word of each seed sequence
+TRAINING, HELD_OUT, VALIDATION = 1, 2, 3  # first word of each seed sequence
 HELD_OUT_DIR = WORLDS_DIR / "held_out"
 SIDE = (3.0, 5.0)  # m
 MAX_OBSTACLES = 8
@@ -56,16 +57,24 @@ def held_out_world(i: int) -> World:
     return generate(np.random.SeedSequence([HELD_OUT, i]), name=f"held-out-{i:02d}")
 
 
+def validation_world(i: int) -> World:
+    """Arenas for choosing among training snapshots: neither trained on nor part of the held-out test set."""
+    return generate(np.random.SeedSequence([VALIDATION, i]), name=f"validation-{i:02d}")
+
+
 def held_out_paths() -> list[Path]:
     """The committed held-out worlds, in order."""
     return sorted(HELD_OUT_DIR.glob("*.yaml"))
 
 
 def world_set(name: str) -> list[World]:
-    """``held-out``: the committed held-out worlds plus stage1-4; ``stages``: stage1-3; else one world name
-    or path (comma-separated for several)."""
+    """``held-out``: the committed held-out worlds plus stage1-4; ``validation``: 20 generated arenas of their
+    own seed family (for model selection); ``stages``: stage1-3; else one world name or path
+    (comma-separated for several)."""
     if name == "held-out":
         return [load_world(p) for p in held_out_paths()] + [load_world(f"stage{i}") for i in range(1, 5)]
+    if name == "validation":
+        return [validation_world(i) for i in range(20)]
     if name == "stages":
         return [load_world(f"stage{i}") for i in range(1, 4)]
     return [load_world(part) for part in name.split(",") if part]
@@ -129,12 +138,12 @@ def _attempt(rng: np.random.Generator, name: str) -> World | None:
 
 
 def _outer_walls(width: float, height: float) -> list[dict]:
-    t = WALL
+    t, r = WALL, lambda v: round(v, 4)
     return [
-        {"center": [width + t / 2, height / 2], "size": [t, height + 2 * t]},
-        {"center": [-t / 2, height / 2], "size": [t, height + 2 * t]},
-        {"center": [width / 2, height + t / 2], "size": [width + 2 * t, t]},
-        {"center": [width / 2, -t / 2], "size": [width + 2 * t, t]},
+        {"center": [r(width + t / 2), r(height / 2)], "size": [t, r(height + 2 * t)]},
+        {"center": [r(-t / 2), r(height / 2)], "size": [t, r(height + 2 * t)]},
+        {"center": [r(width / 2), r(height + t / 2)], "size": [r(width + 2 * t), t]},
+        {"center": [r(width / 2), r(-t / 2)], "size": [r(width + 2 * t), t]},
     ]
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from dataclasses import dataclass
 
-from domain.scan import observation_ranges, valid_returns
+from domain.scan import REDUCTIONS, observation_ranges, valid_returns
 from sim.kinematics import Drive, Realism, integrate
 from sim.lidar import LDS01, OBSERVED_BEAMS, LidarModel, sense
 from sim.task import MIN_GOAL_DISTANCE, GoalSampler, TaskConfig, in_bounds, judge, observe
@@ -35,6 +35,9 @@ class Randomisation:
         return rng.uniform(low, high)
 
 
+START_CLEARANCE = 0.2  # m: jittered evaluation starts keep this clearance (a collision is judged under 0.12 m)
+
+
 class BatchedNavEnv:
     """``reset() -> obs (N, 26)``; ``step(actions (N,)) -> obs, reward, terminated, truncated, info``."""
 
@@ -50,6 +53,7 @@ class BatchedNavEnv:
         lidar: LidarModel = LDS01,
         randomisation: Randomisation | None = None,
         random_starts: bool = False,
+        observation: str = "beam",
     ):
         if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
             raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
@@ -63,13 +67,20 @@ class BatchedNavEnv:
         self.eval_mode = eval_mode
         self.jitter = (float(jitter[0]), float(jitter[1]))
         self._obstacles = self.world.obstacles
+        if observation not in REDUCTIONS:
+            raise ValueError(f"unknown observation {observation!r}: expected one of {', '.join(REDUCTIONS)}")
+        self.observation = observation
         self._offsets = LDS01.offsets(OBSERVED_BEAMS)  # the observation's beams are fixed by design
+        # sector_min: five rays 3 deg apart across each 15 deg sector (a regular 120-ray scan from -6 deg)
+        self._spread = np.radians([-6.0, -3.0, 0.0, 3.0, 6.0]) if observation == "sector_min" else None
+        spread = np.zeros(1) if self._spread is None else self._spread
+        self._rays = (self._offsets[:, None] + spread[None, :]).reshape(-1)  # every cast ray's angle, in order
         self._lags = lidar.beam_lags(OBSERVED_BEAMS)
         self._angular = np.asarray(self.task.actions)
         self.random_starts = random_starts
         self._sampler = GoalSampler(self.world, min_start_distance=0.0 if random_starts else MIN_GOAL_DISTANCE)
         self._drive = Drive(self.n_envs, self.realism, self.task.dt)
-        self._lidar_width = len(OBSERVED_BEAMS) * lidar.noise_channels
+        self._lidar_width = len(self._rays) * lidar.noise_channels
         self._lidar_channels = self._lidar_width  # normals per copy for one observation's ranges
         self.randomisation = randomisation
         # per copy: (latency s, range noise scale, dropout, motor noise scale), redrawn per episode when randomised
@@ -81,7 +92,7 @@ class BatchedNavEnv:
         self._pinned_goals: np.ndarray | None = None
         self._jittered = eval_mode and max(self.jitter) > 0
         s = self.world.spawn
-        self._spawn_distances = self._obstacles.cast([[s.x, s.y]], [s.yaw], self._offsets)[0]
+        self._spawn_distances = self._obstacles.cast([[s.x, s.y]], [s.yaw], self._rays)[0]
         self.seed(seed)
 
     # ----- seeding and episodes
@@ -151,20 +162,20 @@ class BatchedNavEnv:
         self._drive.stop(rows)
         if self.lidar.is_ideal:
             if poses is None and not self._jittered and not self.random_starts:  # every start is the spawn
-                distances = np.broadcast_to(self._spawn_distances, (n, len(self._offsets)))
+                distances = np.broadcast_to(self._spawn_distances, (n, len(self._rays)))
             else:
-                distances = self._obstacles.cast(starts[:, :2], starts[:, 2], self._offsets)
+                distances = self._obstacles.cast(starts[:, :2], starts[:, 2], self._rays)
             published = self.lidar.measure(distances, self._lidar_noise(noise, rows))
         else:  # at rest: every beam from the start pose
             published = sense(self._obstacles, starts, self.lidar, OBSERVED_BEAMS, self._lidar_noise(noise, rows),
-                              self._dropout(rows))
+                              self._dropout(rows), self._spread)
         return observe(self._observed(published), starts, targets)
 
     def _lidar_noise(self, flat: np.ndarray, rows) -> np.ndarray | None:
-        """Per-beam normals (n, 24, channels), range noise scaled per copy; None without lidar noise."""
+        """Per-ray normals (n, rays, channels), range noise scaled per copy; None without lidar noise."""
         if not self._lidar_channels:
             return None
-        noise = flat.reshape(len(flat), len(OBSERVED_BEAMS), self.lidar.noise_channels)
+        noise = flat.reshape(len(flat), len(self._rays), self.lidar.noise_channels)
         if self.randomisation is not None and (self.lidar.noise_sigma > 0 or self.lidar.noise_fraction > 0):
             noise = noise.copy()
             noise[..., 0] *= self._params[rows, 1, None].astype(np.float32)
@@ -174,9 +185,10 @@ class BatchedNavEnv:
         return None if self.randomisation is None else self._params[rows, 2, None]
 
     def _observed(self, published: np.ndarray) -> np.ndarray:
-        """The policy's ranges from the 24 published beams (domain.scan, as the live agent does)."""
-        lidar = self.lidar
-        return observation_ranges(published, 0.0, float(self._offsets[1]), lidar.range_min, lidar.range_max)
+        """The policy's ranges from the published rays (domain.scan, as the live agent does)."""
+        lidar, rays = self.lidar, self._rays
+        return observation_ranges(published, float(rays[0]), float(rays[1] - rays[0]), lidar.range_min,
+                                  lidar.range_max, self.observation)
 
     def _nearest_return(self, published: np.ndarray) -> np.ndarray:
         """The smallest real return of each copy's beams (the ideal model's readings all count)."""
@@ -190,11 +202,16 @@ class BatchedNavEnv:
             x, y = next(self._goal_streams[i])
             return np.array([x, y, rng.uniform(-np.pi, np.pi)])
         s = self.world.spawn
-        pose = np.array([s.x, s.y, s.yaw])
-        if self.eval_mode:
-            dp, dyaw = self.jitter
-            pose += rng.uniform([-dp, -dp, -dyaw], [dp, dp, dyaw])
-        return pose
+        spawn = np.array([s.x, s.y, s.yaw])
+        if not self.eval_mode:
+            return spawn
+        dp, dyaw = self.jitter
+        for _ in range(100):  # a jittered start keeps the robot clear of obstacles and inside the arena
+            pose = spawn + rng.uniform([-dp, -dp, -dyaw], [dp, dp, dyaw])
+            if not self._jittered or (in_bounds(self.world, pose[None])[0]
+                                      and self._obstacles.clearance(pose[None, :2])[0] >= START_CLEARANCE):
+                return pose
+        return spawn
 
     def _next_goal(self, i: int, start: np.ndarray) -> np.ndarray:
         """A pinned goal; else in evaluation the next evaluation goal, cycling from the copy's seed; else
@@ -233,13 +250,13 @@ class BatchedNavEnv:
         poses = self._poses
         lidar_noise = self._lidar_noise(noise[:, : self._lidar_width], slice(None))
         if self.lidar.is_ideal:
-            clear, distances = self._obstacles.sense(poses[:, :2], poses[:, 2], self._offsets)
+            clear, distances = self._obstacles.sense(poses[:, :2], poses[:, 2], self._rays)
             published = self.lidar.measure(distances, lidar_noise)
         else:
             clear = self._obstacles.clearance(poses[:, :2])
             beam_poses = self._sweep(poses, v, w, latency) if self.lidar.sweep_time > 0 else poses
             published = sense(self._obstacles, beam_poses, self.lidar, OBSERVED_BEAMS, lidar_noise,
-                              self._dropout(slice(None)))
+                              self._dropout(slice(None)), self._spread)
         self._velocity[:, 0], self._velocity[:, 1] = v, w
         obs = observe(self._observed(published), poses, self._goals)
         outcome, reward, terminated, truncated = judge(self.task, clear, obs, in_bounds(self.world, poses), self._steps,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -65,10 +66,11 @@ def test_driving_straight_from_the_stage1_spawn_collides_on_every_goal(straight_
 def test_evaluate_cli_on_a_user_world_writes_the_row(straight_model, corridor, tmp_path, capsys):
     out_json = tmp_path / "row.json"
     code = main(["evaluate", "--model", str(straight_model), "--world", str(corridor), "--trials", "4",
-                 "--json", str(out_json), "--out", str(tmp_path / "eval")])
+                 "--jitter", "0.05", "3", "--json", str(out_json), "--out", str(tmp_path / "eval")])
     assert code == 0
     printed = capsys.readouterr().out
     assert "100.0%" in printed and "goal (0, 0)" in printed
+    assert "realistic LDS-01 and actuation; start jitter +-0.05 m, +-3 deg" in printed
     row = json.loads(out_json.read_text())
     assert ROW_FIELDS <= set(row)
     assert row["trials"] == 4 and row["successes"] == 4 and row["success_rate"] == 1.0
@@ -79,6 +81,27 @@ def test_evaluate_cli_on_a_user_world_writes_the_row(straight_model, corridor, t
     assert len(row["goals"]) == 1 and row["goals"][0]["goal"] == [0.0, 0.0] and ROW_FIELDS <= set(row["goals"][0])
     assert json.loads((tmp_path / "eval" / "evaluation.json").read_text()) == row
     assert (tmp_path / "eval" / "trajectories.png").stat().st_size > 10_000
+
+
+def test_default_starts_are_spread_out(straight_model):
+    """+-0.25 m and +-30 deg by default, so the trials of one goal are distinct runs."""
+    trials = run_trials(load_model(straight_model), load_world("stage2"), TaskConfig.paper(), trials=40)
+    starts = np.array([t.path[0] for t in trials])
+    assert np.ptp(starts[:, 0]) > 0.4 and np.ptp(starts[:, 1]) > 0.4 and np.abs(starts).max() <= 0.25
+    assert len({t.steps for t in trials}) > 10
+
+
+def test_evaluate_over_several_worlds_reports_each_and_all(straight_model, corridor, tmp_path, capsys):
+    out_json = tmp_path / "rows.json"
+    code = main(["evaluate", "--model", str(straight_model), "--worlds", f"stage1,{corridor}", "--trials", "2",
+                 "--jitter", "0.05", "3", "--json", str(out_json), "--out", str(tmp_path / "eval")])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "DQN over 2 worlds (10 trials" in printed
+    row = json.loads(out_json.read_text())
+    assert [w["world"] for w in row["worlds"]] == ["stage1", "corridor"]
+    assert row["trials"] == 10 and row["successes"] == 2 and row["collisions"] == 8  # corridor: 2 of 2; stage1: 0 of 8
+    assert (tmp_path / "eval" / "trajectories_corridor.png").exists()
 
 
 def test_epsilon_changes_behaviour_and_is_reproducible(straight_model):

@@ -1,0 +1,52 @@
+"""Training that learns: a short fast-preset run on stage1 ends far above a random policy, and the general
+preset's loop runs in generated arenas under the realistic models."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from agent.config import GENERATED, preset_config
+from agent.evaluate import run_trials, summarise
+from agent.metrics import read_metrics
+from agent.model_file import load_model
+from agent.train import MODEL, train
+from sim.task import TaskConfig
+from sim.vec_env import BatchedNavEnv
+from sim.world import load_world
+
+torch.set_num_threads(1)
+TRIALS = 10  # per goal
+
+
+def random_policy_success(world, trials: int) -> float:
+    env = BatchedNavEnv(world, 4 * trials, seed=5, eval_mode=True)
+    env.set_goals(np.repeat(np.asarray(world.evaluation_goals, dtype=float), trials, axis=0))
+    env.reset()
+    rng = np.random.default_rng(0)
+    outcome = np.zeros(env.n_envs, dtype=np.int8)
+    while not outcome.all():
+        info = env.step(rng.integers(0, 5, env.n_envs))[4]
+        outcome = np.where(outcome == 0, info["outcome"], outcome)
+    return float(np.mean(outcome == 1))
+
+
+def test_a_short_stage1_run_beats_a_random_policy_by_far(tmp_path):
+    world = load_world("stage1")
+    config = preset_config("fast", algo="ddqn", world="stage1", episodes=700, seed=2)
+    train(config, tmp_path, progress_bar=False)
+    model = load_model(tmp_path / MODEL)
+    trained = summarise(run_trials(model, world, TaskConfig.paper(), trials=TRIALS, seed=1), 0.2)["success_rate"]
+    random = random_policy_success(world, TRIALS)
+    assert random < 0.15  # measured: 0.05
+    assert trained >= 0.6, f"trained {trained:.0%} vs random {random:.0%}"  # measured: 0.95
+
+
+def test_the_general_preset_trains_in_generated_arenas_with_realistic_sensors(tmp_path):
+    config = preset_config("general", algo="dqn", world=GENERATED, episodes=60, seed=4)
+    assert (config.sensors, config.randomise, config.world) == ("realistic", True, GENERATED)
+    train(config, tmp_path, progress_bar=False)
+    records = read_metrics(tmp_path / "episodes.csv")
+    assert len(records) == 60 and {r.outcome for r in records} <= {"success", "collision", "timeout"}
+    meta = load_model(tmp_path / MODEL).metadata
+    assert meta["world"] == GENERATED and meta["sensors"] == "realistic"
