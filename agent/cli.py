@@ -62,6 +62,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--title", default="", help="figure title")
     p.set_defaults(func=_plot)
 
+    s = sub.add_parser("select", help="choose the best training snapshot on the validation arenas",
+                       description="Evaluates every snapshot of a run (snapshots/model_EPISODES.pt) on the validation "
+                                   "arenas (never trained on, not the held-out test set) under the realistic models, "
+                                   "prints their success and copies the best to --out.")
+    s.add_argument("run", metavar="RUN_DIR", help="training run directory with snapshots/")
+    s.add_argument("--worlds", default="validation", help="world set to choose on (default validation)")
+    s.add_argument("--trials", type=int, default=3, help="trials per goal and world (default 3)")
+    s.add_argument("--from-episode", type=int, default=0, help="only snapshots from this episode on (default 0)")
+    s.add_argument("--processes", type=int, help="worker processes (default: all cores)")
+    s.add_argument("--out", metavar="FILE", help="copy the best snapshot here (e.g. agent/models/ddqn_general.pt)")
+    s.set_defaults(func=_select)
+
     a = sub.add_parser("agent", help="the live policy node")
     asub = a.add_subparsers(dest="agent_command", metavar="AGENT_COMMAND", required=True)
     r = asub.add_parser("run", help="drive a robot over Zenoh with a trained model",
@@ -87,6 +99,12 @@ def _evaluate(args: argparse.Namespace) -> int:
     from agent.cli_handlers import evaluate_command
 
     return evaluate_command(args)
+
+
+def _select(args: argparse.Namespace) -> int:
+    from agent.select import select_command
+
+    return select_command(args)
 
 
 def _plot(args: argparse.Namespace) -> int:

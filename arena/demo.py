@@ -1,7 +1,8 @@
-"""``arena demo``: the main job on embedded defaults. The virtual robot with its camera in stage 2, the
-tracker on those frames, the shipped DDQN model driving from the tracker's pose, and the evaluation
-service with the dashboard; one unattended session of the paper's protocol, its Table-I row printed, then
-the dashboard keeps serving until Ctrl-C."""
+"""``arena demo``: the main job on embedded defaults. The virtual robot (realistic LDS-01 and actuation) with
+its camera in stage 2, the tracker on those frames, the shipped general DDQN model (trained in generated
+arenas, never in stage 2) driving from the tracker's pose, and the evaluation service with the dashboard;
+one unattended session of the paper's protocol, its Table-I row printed, then the dashboard keeps serving
+until Ctrl-C."""
 
 from __future__ import annotations
 
@@ -21,6 +22,8 @@ def add_pipeline_args(p: argparse.ArgumentParser, data_dir: str = "data/demo") -
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="run every part as a client of this Zenoh router instead of embedded peers")
     p.add_argument("--quiet", action="store_true", help="don't echo the parts' output")
+    p.add_argument("--ideal", action="store_true",
+                   help="the virtual robot with the paper's ideal sensor and actuation instead of the realistic models")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,7 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__)
     p.add_argument("--world", default="stage2", help="world (default stage2)")
     p.add_argument("--algo", choices=["dqn", "ddqn"], default="ddqn", help="algorithm of the shipped model (default ddqn)")
-    p.add_argument("--model", help="model to drive with (default: the shipped ALGO_WORLD)")
+    p.add_argument("--model", help="model to drive with (default: the shipped ALGO_general; e.g. ddqn_stage2 for "
+                                   "the model trained in stage 2)")
     p.add_argument("--trials", type=int, default=4, help="trials per evaluation goal (default 4, as in the paper)")
     p.add_argument("--exit", action="store_true", help="stop when the session is done instead of serving until Ctrl-C")
     add_pipeline_args(p)
@@ -45,11 +49,11 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.trials < 1:
         raise ValueError("--trials must be at least 1")
     shutdown = Shutdown()
-    model = args.model or f"{args.algo}_{Path(args.world).stem}"
+    model = args.model or f"{args.algo}_general"
     with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=zenoh_flags(args), echo=not args.quiet) as pipe:
         print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({model})", flush=True)
         pipe.start_service()
-        pipe.start_scene(args.world)
+        pipe.start_scene(args.world, ideal=args.ideal)
         pipe.start_agent(model)
         url = f"http://127.0.0.1:{args.port}/"
         print(f"==> dashboard: {url}  (token in {args.data_dir / 'token'})", flush=True)

@@ -118,8 +118,9 @@ class Pipeline:
         self.api.wait_up()
         self.api.token = (self.data_dir / "token").read_text().strip()
 
-    def start_scene(self, world: str, resolution: str | None = None) -> None:
-        """The virtual robot with its camera in ``world``, and the tracker on its frames.
+    def start_scene(self, world: str, resolution: str | None = None, ideal: bool = False) -> None:
+        """The virtual robot with its camera in ``world`` (realistic LDS-01 and actuation unless ``ideal``),
+        and the tracker on its frames.
 
         The camera is 1280 x 720 unless the arena spans 3.9 m or more (stage 3's 4 m arena): through the
         wide-angle lens the 0.12 m marker is then under 17 px in the far corners at 720p, too small for the
@@ -134,7 +135,7 @@ class Pipeline:
         camera = self.data_dir / f"camera-{Path(world).stem}.yaml"
         self._start("robot", "sim", "robot", "--world", world, "--namespace", self.namespace, "--camera",
                             "--marker-id", str(self.marker_id), "--speed", str(self.speed), "--resolution", resolution,
-                            "--write-camera-info", str(camera), ready="ready")
+                            "--write-camera-info", str(camera), *(["--ideal"] if ideal else []), ready="ready")
         self._start("tracker", "tracker", "run", "--source", "zenoh", "--world", world, "--camera",
                               str(camera), "--robot", f"{self.marker_id}={self.namespace}", ready="ready")
 

@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", type=int, default=4, help="trials per goal (default 4, as in the paper)")
     p.add_argument("--worlds", nargs="+", default=list(WORLDS), help="worlds to run (default stage1 stage2 stage3)")
     p.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="algorithms (default both)")
+    p.add_argument("--models", choices=["general", "stage"], default="general",
+                   help="general: the shipped ALGO_general models, never trained in any stage (default); stage: "
+                        "ALGO_WORLD, each trained in the world it is tested in, as in the paper")
     p.add_argument("--out", type=Path, default=Path("reports/reproduce"), help="report folder (default reports/reproduce)")
     add_pipeline_args(p, data_dir="data/reproduce")
     p.set_defaults(func=run_reproduce)
@@ -51,9 +54,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
     with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=zenoh_flags(args), echo=not args.quiet) as pipe:
         pipe.start_service()
         for world in args.worlds:
-            pipe.start_scene(world)
+            pipe.start_scene(world, ideal=args.ideal)
             for algo in args.algos:
-                model = f"{algo}_{world}"
+                model = f"{algo}_{world}" if args.models == "stage" else f"{algo}_general"
                 pipe.start_agent(model)
                 print(f"==> {world} {algo.upper()}: {args.trials} trials x 4 goals", flush=True)
                 session = pipe.run_session(name=f"reproduce {algo} {world}", world=world, algorithm=algo, model=model,

@@ -1,6 +1,6 @@
 """Many `arena evaluate` runs at once: (model, world, conditions) jobs on a process pool, one torch thread
-each, so a benchmark over every shipped model and world uses all cores. Each job is exactly
-``agent.evaluate.run_trials`` (the code behind ``arena evaluate``) with its seed."""
+each, so choosing among snapshots (``arena select``) or a benchmark over every shipped model and world uses
+all cores. Each job is exactly ``agent.evaluate.run_trials`` (the code behind ``arena evaluate``)."""
 
 from __future__ import annotations
 
@@ -37,13 +37,13 @@ def _run(job: Job) -> dict:
     return evaluation_row(trials, world.evaluation_goals, task.dt, world=world.name)
 
 
-def run_jobs(jobs: list[Job], processes: int | None = None) -> list[dict]:
+def run_jobs(jobs: list[Job], processes: int | None = None, progress: bool = True) -> list[dict]:
     """The evaluation row of every job, in order, with a progress bar."""
     from tqdm import tqdm
 
-    processes = processes or os.cpu_count() or 1
+    processes = max(1, min(processes or os.cpu_count() or 1, len(jobs)))
     with get_context("spawn").Pool(processes) as pool:
-        return list(tqdm(pool.imap(_run, jobs), total=len(jobs), desc="evaluate", unit="job"))
+        return list(tqdm(pool.imap(_run, jobs), total=len(jobs), desc="evaluate", unit="job", disable=not progress))
 
 
 def pooled(rows: list[dict]) -> dict:

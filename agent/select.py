@@ -1,0 +1,74 @@
+"""``arena select``: pick the training snapshot that does best on arenas held apart for that purpose.
+
+DQN's success rate oscillates while it trains, so the last policy of a run is rarely its best. The
+``general`` preset keeps a copy every 1000 episodes in ``snapshots/``; this evaluates each (from
+``--from-episode`` on) on the *validation* arenas (their own seed family: neither trained on nor part of the
+held-out test set), under the realistic models and the default start jitter, and copies the best (most
+successes; fewer collisions, then the later snapshot, break ties) to ``--out``. The test set is never used
+to choose.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+from agent.eval_jobs import Job, pooled, run_jobs
+from agent.train import MODEL, SNAPSHOTS
+
+
+def snapshots(run: Path, from_episode: int = 0) -> list[tuple[int, Path]]:
+    """``(episodes, path)`` of a run's snapshots from ``from_episode`` on, oldest first."""
+    found = []
+    for path in (Path(run) / SNAPSHOTS).glob("model_*.pt"):
+        match = re.fullmatch(r"model_(\d+)\.pt", path.name)
+        if match and int(match.group(1)) >= from_episode:
+            found.append((int(match.group(1)), path))
+    return sorted(found)
+
+
+def select(run: Path, worlds: list[str], trials: int, from_episode: int = 0, processes: int | None = None):
+    """``(best path, [(episodes, path, pooled row)])`` over the run's snapshots."""
+    candidates = snapshots(run, from_episode)
+    if not candidates:
+        raise FileNotFoundError(f"{run}: no snapshots in {SNAPSHOTS}/ from episode {from_episode} on "
+                                f"(train with --preset general, or a config with snapshot_every)")
+    jobs = [Job(str(path), world, trials) for _, path in candidates for world in worlds]
+    rows = iter(run_jobs(jobs, processes))
+    scored = [(episodes, path, pooled([next(rows) for _ in worlds])) for episodes, path in candidates]
+    best = max(scored, key=lambda s: (s[2]["successes"], -s[2]["collisions"], s[0]))
+    return best[1], scored
+
+
+def select_command(args) -> int:
+    from sim.procgen import validation_world, world_set
+
+    if args.trials < 1:
+        raise ValueError(f"--trials must be >= 1, got {args.trials}")
+    run = Path(args.run)
+    if not (run / MODEL).exists() and not (run / SNAPSHOTS).exists():
+        raise FileNotFoundError(f"{run}: not a training run")
+    if args.worlds == "validation":  # generated on the fly: the pool's workers load them from files
+        folder = run / "validation_worlds"
+        folder.mkdir(exist_ok=True)
+        from sim.procgen import write_world
+
+        worlds = []
+        for i in range(20):
+            path = folder / f"validation-{i:02d}.yaml"
+            if not path.exists():
+                write_world(validation_world(i), path, "validation arena (arena select)")
+            worlds.append(str(path))
+    else:
+        worlds = [w.source or w.name for w in world_set(args.worlds)]
+    best, scored = select(run, worlds, args.trials, args.from_episode, args.processes)
+    print(f"{'snapshot':>10s} {'success':>8s} {'collisions':>10s} {'timeouts':>8s}")
+    for episodes, path, row in scored:
+        mark = "  <- best" if path == best else ""
+        print(f"{episodes:>10d} {100 * row['success_rate']:7.1f}% {row['collisions']:>10d} {row['timeouts']:>8d}{mark}")
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(best, args.out)
+        print(f"copied {best} to {args.out}")
+    return 0
