@@ -27,8 +27,9 @@ def train_command(args: argparse.Namespace) -> int:
             given = getattr(args, name)
             if given is not None and given != getattr(config, name):
                 raise ValueError(f"--{name} {given} does not match the run in {out} ({getattr(config, name)})")
-        if args.episodes is not None:
-            config = replace(config, episodes=args.episodes)
+        if args.episodes is not None:  # the model file's command records how the run got its episodes
+            more = shlex.join(["arena", "train", "--out", str(out), "--resume", "--episodes", str(args.episodes)])
+            config = replace(config, episodes=args.episodes, command=f"{config.command} && {more}")
     else:
         world = args.world or (GENERATED if args.preset == "general" else None)
         if not (args.algo and world):

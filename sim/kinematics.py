@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from domain.robot import FOOTPRINT_RADIUS as ROBOT_RADIUS  # m, the Burger's footprint as a disk (domain.robot)
+from domain.robot import FOOTPRINT_RADIUS as ROBOT_RADIUS  # noqa: F401 (re-exported: the Burger as a disk, m)
+
 WHEEL_SEPARATION = 0.160  # m
 MAX_WHEEL_SPEED = 0.22  # m/s, the Burger's top wheel speed
 MAX_LINEAR = 0.22  # m/s, the firmware's clamp on the commanded linear velocity (Burger)

@@ -19,8 +19,8 @@ from wire.session import open_session
 
 MODEL = "ddqn_stage1"
 SPEED = "4"  # simulated seconds per wall second
-# stage1's goal (1.5, -1.5): the shipped model (trained in stage2) reaches it in `arena evaluate --model
-# ddqn_stage1 --world stage1` every time, while it times out on goal 0 (-1.5, 1.5) there too
+# stage1's goal (1.5, -1.5): the shipped model, trained in stage1, reaches it on every one of 5 trials of
+# `arena evaluate --model ddqn_stage1 --world stage1` (realistic models, default jitter)
 GOAL = 2
 
 pytestmark = pytest.mark.skipif(not list((REPO / "agent" / "models").glob(f"{MODEL}.*")),
