@@ -56,8 +56,10 @@ def main() -> int:
     body = "\n".join([
         "## The paper's experiment through the full pipeline (`arena reproduce`)",
         "",
-        f"Rendered camera (JPEG, 30 frames per simulated second; 1280 x 720, stage 3 1920 x 1080) -> tracker -> live agent (shipped models)"
-        f" -> evaluation service, {args.trials} trials per goal x 4 goals per world and algorithm, unattended, "
+        "Virtual robot with the realistic LDS-01 (no return published as 0.0) and actuation models -> rendered camera "
+        "(JPEG, 30 frames per simulated second; 1280 x 720, stage 3 1920 x 1080) -> tracker -> live agent (the shipped "
+        "`dqn_general` / `ddqn_general`, never trained in any stage) -> evaluation service (collisions judged by "
+        f"footprint, stall and scan), {args.trials} trials per goal x 4 goals per world and algorithm, unattended, "
         f"simulation speed x{args.speed}; {wall / 60:.1f} min wall. Episode time is mean ± std over successful "
         "trials in simulated seconds; the success interval is Wilson 95 %. Paper columns: the real-robot Table I.",
         "",

@@ -3,7 +3,6 @@ preset's loop runs in generated arenas under the realistic models."""
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 from agent.config import GENERATED, preset_config
@@ -12,23 +11,10 @@ from agent.metrics import read_metrics
 from agent.model_file import load_model
 from agent.train import MODEL, train
 from sim.task import TaskConfig
-from sim.vec_env import BatchedNavEnv
 from sim.world import load_world
 
 torch.set_num_threads(1)
 TRIALS = 10  # per goal
-
-
-def random_policy_success(world, trials: int) -> float:
-    env = BatchedNavEnv(world, 4 * trials, seed=5, eval_mode=True)
-    env.set_goals(np.repeat(np.asarray(world.evaluation_goals, dtype=float), trials, axis=0))
-    env.reset()
-    rng = np.random.default_rng(0)
-    outcome = np.zeros(env.n_envs, dtype=np.int8)
-    while not outcome.all():
-        info = env.step(rng.integers(0, 5, env.n_envs))[4]
-        outcome = np.where(outcome == 0, info["outcome"], outcome)
-    return float(np.mean(outcome == 1))
 
 
 def test_a_short_stage1_run_beats_a_random_policy_by_far(tmp_path):
@@ -36,10 +22,14 @@ def test_a_short_stage1_run_beats_a_random_policy_by_far(tmp_path):
     config = preset_config("fast", algo="ddqn", world="stage1", episodes=700, seed=2)
     train(config, tmp_path, progress_bar=False)
     model = load_model(tmp_path / MODEL)
-    trained = summarise(run_trials(model, world, TaskConfig.paper(), trials=TRIALS, seed=1), 0.2)["success_rate"]
-    random = random_policy_success(world, TRIALS)
-    assert random < 0.15  # measured: 0.05
-    assert trained >= 0.6, f"trained {trained:.0%} vs random {random:.0%}"  # measured: 0.95
+
+    def success(epsilon: float) -> float:  # the same trials, realistic models and jitter; epsilon 1 = random
+        trials = run_trials(model, world, TaskConfig.paper(), trials=TRIALS, epsilon=epsilon, seed=1)
+        return summarise(trials, 0.2)["success_rate"]
+
+    trained, random = success(0.0), success(1.0)
+    assert random <= 0.1, random  # measured: 0.025
+    assert trained >= 0.9, f"trained {trained:.0%} vs random {random:.0%}"  # measured: 1.00 (40 trials)
 
 
 def test_the_general_preset_trains_in_generated_arenas_with_realistic_sensors(tmp_path):
