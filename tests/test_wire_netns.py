@@ -54,7 +54,7 @@ def test_robot_stops_when_its_link_is_cut_and_resumes_after(tmp_path):
         router = group.start("router", star.exec_argv(ns_router, arena_argv("router", "--listen", "tcp/0.0.0.0:7447")))
         group.wait_for_line(router, "listening", timeout=20)
         robot = group.start("robot", star.exec_argv(ns_robot, arena_argv(
-            "sim", "robot", "--world", "stage1", "--namespace", "tb3_1", "--spawn=-1.5,0,0", "--camera",
+            "sim", "robot", "--world", "stage1", "--namespace", "tb3_1", "--spawn=-1.5,0,0", "--camera", "--ideal",
             "--write-camera-info", str(camera), "--connect", f"tcp/{star.hub_address('robot')}:7447")))
         group.wait_for_line(robot, "ready", timeout=30)
         tracker = group.start("tracker", star.exec_argv(ns_tracker, arena_argv(
