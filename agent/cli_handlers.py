@@ -92,9 +92,8 @@ def evaluate_command(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else _default_evaluation_dir(Path(model.source), name)
     out.mkdir(parents=True, exist_ok=True)
     (out / "evaluation.json").write_text(json.dumps(result, indent=2) + "\n")
-    for world in worlds:
+    for world, row in zip(worlds, rows):
         trials_for_plot = [{"goal_index": t.goal_index, "outcome": t.outcome, "path": t.path} for t in trials_of[world.name]]
-        row = next(r for r in rows if r["world"] == world.name)
         png = out / ("trajectories.png" if args.world else f"trajectories_{world.name}.png")
         plot_trajectories(world, world.evaluation_goals, trials_for_plot, png, task.goal_radius,
                           title=f"{model.algorithm.upper()} on {world.name}: {100 * row['success_rate']:.0f} % success")

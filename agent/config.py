@@ -22,8 +22,8 @@ evaluation does; with the fast preset's short budget that gave the more direct p
   24 ranges (``sector_min``: thin walls and small cylinders between two beams stay visible; the stage presets
   keep the paper's single beams); the fast preset's learner with a bigger replay
   and a slower epsilon decay for the longer run. A copy of the policy goes to ``snapshots/`` every 1000
-  episodes: the shipped model is the snapshot that does best on the *validation* arenas (``arena evaluate
-  --worlds validation``; their own seed family, neither trained on nor held out), since DQN's success
+  episodes: the shipped model is the snapshot that does best on the *validation* arenas (``arena select``;
+  their own seed family, neither trained on nor held out), since DQN's success
   oscillates during training and the last policy is not the best one.
 """
 

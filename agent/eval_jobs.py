@@ -8,13 +8,18 @@ import os
 from dataclasses import dataclass
 from multiprocessing import get_context
 
+from typing import TYPE_CHECKING
+
 from agent.evaluate import DEFAULT_JITTER, Conditions
+
+if TYPE_CHECKING:
+    from sim.world import World
 
 
 @dataclass(frozen=True)
 class Job:
     model: str
-    world: str  # name or path
+    world: "str | World"  # name, path or the world itself (it travels to the worker by pickle)
     trials: int = 25  # per goal
     conditions: Conditions = Conditions()
     jitter: tuple[float, float] = DEFAULT_JITTER

@@ -12,6 +12,7 @@ reports the time to reach the goal.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
@@ -24,6 +25,7 @@ from agent.metrics import OUTCOMES
 from agent.model_file import QModel, check_model, reduction_of
 
 
+log = logging.getLogger(__name__)
 DEFAULT_JITTER = (0.25, math.radians(30))  # m, rad: uniform start jitter of an evaluation
 
 
@@ -179,11 +181,9 @@ def evaluate_worlds(model: QModel, worlds: list, task, trials: int, epsilon: flo
     """``(rows, overall, trials by world name)``: one evaluation row per world and the pooled summary."""
     from tqdm import tqdm
 
-    import logging
-
     rows, everything, trials_of = [], [], {}
     if len(worlds) > 1 and model.world != GENERATED:
-        logging.getLogger(__name__).warning("%s was trained on %r; evaluating it on %d worlds", model.source,
+        log.warning("%s was trained on %r; evaluating it on %d worlds", model.source,
                                             model.world, len(worlds))
     for world in tqdm(worlds, desc="evaluate", unit="world", disable=len(worlds) < 2, leave=False):
         played = run_trials(model, world, task, trials=trials, epsilon=epsilon, seed=seed, conditions=conditions,

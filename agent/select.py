@@ -28,7 +28,7 @@ def snapshots(run: Path, from_episode: int = 0) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
-def select(run: Path, worlds: list[str], trials: int, from_episode: int = 0, processes: int | None = None):
+def select(run: Path, worlds: list, trials: int, from_episode: int = 0, processes: int | None = None):
     """``(best path, [(episodes, path, pooled row)])`` over the run's snapshots."""
     candidates = snapshots(run, from_episode)
     if not candidates:
@@ -42,27 +42,14 @@ def select(run: Path, worlds: list[str], trials: int, from_episode: int = 0, pro
 
 
 def select_command(args) -> int:
-    from sim.procgen import validation_world, world_set
+    from sim.procgen import world_set
 
     if args.trials < 1:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
     run = Path(args.run)
     if not (run / MODEL).exists() and not (run / SNAPSHOTS).exists():
         raise FileNotFoundError(f"{run}: not a training run")
-    if args.worlds == "validation":  # generated on the fly: the pool's workers load them from files
-        folder = run / "validation_worlds"
-        folder.mkdir(exist_ok=True)
-        from sim.procgen import write_world
-
-        worlds = []
-        for i in range(20):
-            path = folder / f"validation-{i:02d}.yaml"
-            if not path.exists():
-                write_world(validation_world(i), path, "validation arena (arena select)")
-            worlds.append(str(path))
-    else:
-        worlds = [w.source or w.name for w in world_set(args.worlds)]
-    best, scored = select(run, worlds, args.trials, args.from_episode, args.processes)
+    best, scored = select(run, world_set(args.worlds), args.trials, args.from_episode, args.processes)
     print(f"{'snapshot':>10s} {'success':>8s} {'collisions':>10s} {'timeouts':>8s}")
     for episodes, path, row in scored:
         mark = "  <- best" if path == best else ""

@@ -191,14 +191,11 @@ class Trainer:
 def make_env(config: TrainConfig, world, task: TaskConfig, seed: int):
     """The training env a config asks for: one world, or rotating generated arenas; ideal or realistic
     sensor and actuation models."""
+    from agent.evaluate import Conditions
     from sim.arena_rotation import RotatingArenas
-    from sim.kinematics import Realism
-    from sim.lidar import LidarModel
     from sim.vec_env import Randomisation
 
-    realistic = config.sensors == "realistic"
-    lidar = LidarModel.realistic() if realistic else LidarModel.ideal()
-    realism = Realism.realistic() if realistic else Realism()
+    lidar, realism = Conditions(ideal=config.sensors == "ideal").models()
     randomisation = Randomisation() if config.randomise else None
     if config.generated:
         return RotatingArenas(config.n_envs, task, seed, lidar=lidar, realism=realism, randomisation=randomisation,

@@ -92,14 +92,18 @@ def judge_footprint(rules: TrialRules, clearance: float) -> Ending | None:
 
 
 def judge_pose(rules: TrialRules, bounds: Bounds, goal: tuple[float, float], x: float, y: float,
-               elapsed: float, clearance: float = math.inf) -> Ending | None:
+               elapsed: float, clearance: float = math.inf, stalled: bool = False) -> Ending | None:
     """The decision a pose of the robot centre implies, ``elapsed`` seconds after the goal was sent;
-    ``clearance``: the centre's distance to the world's nearest obstacle surface (``World.clearance``)."""
+    ``clearance``: the centre's distance to the world's nearest obstacle surface (``World.clearance``);
+    ``stalled``: the stall rule (:class:`StallWatch`) fired at this pose. Out of bounds, footprint, stall,
+    goal, timeout, in that order."""
     if not bounds.contains(x, y):
         return OUT_OF_BOUNDS
     touching = judge_footprint(rules, clearance)
     if touching is not None:
         return touching
+    if stalled:
+        return STALL
     if goal_distance(x, y, goal) < rules.goal_radius:
         return GOAL_REACHED
     if elapsed >= rules.timeout:

@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 
-from evaluation.outcomes import (FOOTPRINT_COLLISION, OUT_OF_BOUNDS, STALL, Ending, StallWatch, TrialRules,
-                                 goal_distance, judge_pose, judge_scan, nearest_return)
+from evaluation.outcomes import (STALL, Ending, StallWatch, TrialRules, goal_distance, judge_pose, judge_scan,
+                                 nearest_return)
 from evaluation.schemas import TrialOut
 from sim.world import World
 
@@ -34,6 +34,7 @@ class TrialWatch:
         self.n_commands = 0
         self.nearest = math.inf  # smallest valid laser range seen
         self.clearance = math.inf  # of the latest decisive pose: centre to the nearest obstacle surface
+        self.min_clearance = world.clearance(*start_xy)  # over the path so far
         self.stall = StallWatch(rules)
         self.ending: Ending | None = None
 
@@ -52,11 +53,9 @@ class TrialWatch:
         self.last_t = max(self.last_t, t)
         self.path.append((x, y))
         self.clearance = self.world.clearance(x, y)
-        stalled = self.stall.on_pose(x, y, t)
-        ending = judge_pose(self.rules, self.world.bounds, self.goal, x, y, self.elapsed(t), self.clearance)
-        if stalled is not None and ending not in (OUT_OF_BOUNDS, FOOTPRINT_COLLISION):
-            return stalled  # a stall wins over an arrival or a timeout seen at the same pose
-        return ending
+        self.min_clearance = min(self.min_clearance, self.clearance)
+        stalled = self.stall.on_pose(x, y, t) is not None
+        return judge_pose(self.rules, self.world.bounds, self.goal, x, y, self.elapsed(t), self.clearance, stalled)
 
     def on_scan(self, ranges: np.ndarray, t: float, range_min: float, range_max: float) -> Ending | None:
         """A scan (its ranges and the LaserScan's own ``range_min``/``range_max``)."""
@@ -87,7 +86,7 @@ class TrialWatch:
         pose (robot centre to the nearest obstacle surface, from the world's geometry)."""
         xy = np.asarray(self.path, dtype=np.float64)
         length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
-        clearance = float(self.world.obstacles.clearance(xy).min())
+        clearance = self.min_clearance
         return {"episode_time": self.elapsed(), "path_length": length,
                 "min_clearance": clearance if math.isfinite(clearance) else None,  # None: a world with no obstacles
                 "n_commands": self.n_commands}

@@ -27,7 +27,7 @@ class RotatingArenas:
                  randomisation: Randomisation | None = Randomisation(), observation: str = "beam"):
         if n_envs % groups:
             raise ValueError(f"n_envs ({n_envs}) must be a multiple of groups ({groups})")
-        self.n_envs, self.task, self.seed_, self.groups, self.swap_every = n_envs, task, seed, groups, swap_every
+        self.n_envs, self.task, self.run_seed, self.groups, self.swap_every = n_envs, task, seed, groups, swap_every
         self.lidar = lidar or LidarModel.realistic()
         self.realism = realism or Realism.realistic()
         self.randomisation = randomisation
@@ -40,8 +40,8 @@ class RotatingArenas:
     def _new_env(self) -> BatchedNavEnv:
         k = self.arenas_made
         self.arenas_made += 1
-        world = procgen.training_world(self.seed_, k)
-        return BatchedNavEnv(world, self.per_group, task=self.task, seed=self.seed_ * 1_000_003 + k * self.per_group,
+        world = procgen.training_world(self.run_seed, k)
+        return BatchedNavEnv(world, self.per_group, task=self.task, seed=self.run_seed * 1_000_003 + k * self.per_group,
                              lidar=self.lidar, realism=self.realism, randomisation=self.randomisation,
                              random_starts=True, observation=self.observation)
 
@@ -65,7 +65,6 @@ class RotatingArenas:
             g = (self._steps // self.swap_every) % self.groups
             rows = slice(g * self.per_group, (g + 1) * self.per_group)
             self._envs[g] = self._new_env()
-            running = ~(terminated[rows] | truncated[rows])
-            truncated[rows] |= running  # interrupted episodes: bootstrapped, outcome stays 0
+            truncated[rows] |= ~terminated[rows]  # interrupted episodes: bootstrapped, outcome stays 0
             obs[rows] = self._envs[g].reset()
         return obs, reward, terminated, truncated, info

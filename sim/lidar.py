@@ -98,6 +98,14 @@ class LidarModel:
     def needs_incidence(self) -> bool:
         return self.glancing_dropout > 0
 
+    @property
+    def has_range_noise(self) -> bool:
+        return self.noise_sigma > 0 or self.noise_fraction > 0
+
+    @property
+    def has_dropout(self) -> bool:
+        return self.dropout > 0 or self.glancing_dropout > 0
+
     def scaled(self, noise: float = 1.0, dropout: float | None = None) -> "LidarModel":
         """This model with its noise multiplied by ``noise`` and (if given) the base dropout replaced."""
         return replace(self, noise_sigma=self.noise_sigma * noise, noise_fraction=self.noise_fraction * noise,
@@ -122,7 +130,7 @@ class LidarModel:
     @property
     def noise_channels(self) -> int:
         """Standard normals :meth:`measure` takes per beam: range noise, and a draw for the dropout."""
-        return int(self.noise_sigma > 0 or self.noise_fraction > 0) + int(self.dropout > 0 or self.glancing_dropout > 0)
+        return int(self.has_range_noise) + int(self.has_dropout)
 
     def measure(self, distances: np.ndarray, noise: np.ndarray | None = None,
                 incidence: np.ndarray | None = None, dropout: np.ndarray | None = None) -> np.ndarray:
@@ -136,10 +144,10 @@ class LidarModel:
         ret = (distances >= self.range_min) & (distances <= self.range_max)
         ranges = distances.copy()
         channel = 0
-        if noise is not None and (self.noise_sigma > 0 or self.noise_fraction > 0):
+        if noise is not None and self.has_range_noise:
             ranges += self.sigma(distances) * np.asarray(noise[..., 0], dtype=np.float32)
             channel = 1
-        if noise is not None and (self.dropout > 0 or self.glancing_dropout > 0):
+        if noise is not None and self.has_dropout:
             base = self.dropout if dropout is None else dropout
             p = np.broadcast_to(np.asarray(base, dtype=np.float64), distances.shape).copy()
             if incidence is not None and self.glancing_dropout > 0:
@@ -197,14 +205,17 @@ def sense(obstacles: "Obstacles", beam_poses: np.ndarray, lidar: LidarModel, bea
 
 
 def sweep_poses(poses: np.ndarray, v: np.ndarray, w: np.ndarray, lags: np.ndarray) -> np.ndarray:
-    """Poses (N, K, 3) ``lags`` (K,) seconds before ``poses`` (N, 3), for robots that drove (v, w) (N,) at
-    constant velocity over that time: the exact arc, integrated backwards."""
+    """Poses (N, K, 3) ``lags`` ((K,) or (N, K)) seconds before ``poses`` ((N, 3), or (N, K, 3) per beam), for
+    robots that drove (v, w) (N,) at constant velocity over that time: the exact arc, integrated backwards."""
     from sim.kinematics import integrate
 
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim == 2:
+        poses = poses[:, None, :]
     lags = np.asarray(lags, dtype=np.float64)
-    v = np.broadcast_to(np.asarray(v, dtype=np.float64), (len(poses),))[:, None] * np.ones_like(lags)
-    w = np.broadcast_to(np.asarray(w, dtype=np.float64), (len(poses),))[:, None] * np.ones_like(lags)
-    return integrate(np.asarray(poses)[:, None, :], -v * lags, -w * lags, 1.0)
+    v = np.asarray(v, dtype=np.float64).reshape(-1, 1)
+    w = np.asarray(w, dtype=np.float64).reshape(-1, 1)
+    return integrate(poses, -v * lags, -w * lags, 1.0)
 
 
 def scan(

@@ -8,13 +8,13 @@ behaves exactly like a one-copy env seeded ``s + i``.
 
 from __future__ import annotations
 
-import numpy as np
-
 from dataclasses import dataclass
+
+import numpy as np
 
 from domain.scan import REDUCTIONS, observation_ranges, valid_returns
 from sim.kinematics import Drive, Realism, integrate
-from sim.lidar import LDS01, OBSERVED_BEAMS, LidarModel, sense
+from sim.lidar import LDS01, OBSERVED_BEAMS, LidarModel, sense, sweep_poses
 from sim.task import MIN_GOAL_DISTANCE, GoalSampler, TaskConfig, in_bounds, judge, observe
 from sim.world import World, load_world
 
@@ -80,8 +80,7 @@ class BatchedNavEnv:
         self.random_starts = random_starts
         self._sampler = GoalSampler(self.world, min_start_distance=0.0 if random_starts else MIN_GOAL_DISTANCE)
         self._drive = Drive(self.n_envs, self.realism, self.task.dt)
-        self._lidar_width = len(self._rays) * lidar.noise_channels
-        self._lidar_channels = self._lidar_width  # normals per copy for one observation's ranges
+        self._lidar_width = len(self._rays) * lidar.noise_channels  # normals per copy for one observation's ranges
         self.randomisation = randomisation
         # per copy: (latency s, range noise scale, dropout, motor noise scale), redrawn per episode when randomised
         self._params = np.tile([self.realism.latency, 1.0, lidar.dropout, 1.0], (self.n_envs, 1))
@@ -146,13 +145,13 @@ class BatchedNavEnv:
         """Begin episodes in copies ``rows``; returns their first observations."""
         n = len(rows)
         starts, targets = np.empty((n, 3)), np.empty((n, 2))
-        noise = np.empty((n, self._lidar_channels), dtype=np.float32)
+        noise = np.empty((n, self._lidar_width), dtype=np.float32)
         for j, i in enumerate(rows):
             rng = self._episode_rngs[i]
             starts[j] = self._start_pose(rng, i) if poses is None else poses[j]
             targets[j] = self._next_goal(i, starts[j]) if goals is None else goals[j]
-            if self._lidar_channels:
-                noise[j] = rng.standard_normal(self._lidar_channels, dtype=np.float32)
+            if self._lidar_width:
+                noise[j] = rng.standard_normal(self._lidar_width, dtype=np.float32)
             if self.randomisation is not None:
                 self._params[i] = self.randomisation.draw(rng)
         self._poses[rows], self._goals[rows] = starts, targets
@@ -173,10 +172,10 @@ class BatchedNavEnv:
 
     def _lidar_noise(self, flat: np.ndarray, rows) -> np.ndarray | None:
         """Per-ray normals (n, rays, channels), range noise scaled per copy; None without lidar noise."""
-        if not self._lidar_channels:
+        if not self._lidar_width:
             return None
         noise = flat.reshape(len(flat), len(self._rays), self.lidar.noise_channels)
-        if self.randomisation is not None and (self.lidar.noise_sigma > 0 or self.lidar.noise_fraction > 0):
+        if self.randomisation is not None and self.lidar.has_range_noise:
             noise = noise.copy()
             noise[..., 0] *= self._params[rows, 1, None].astype(np.float32)
         return noise
@@ -241,8 +240,7 @@ class BatchedNavEnv:
         v = np.broadcast_to(v, (self.n_envs,))
         latency = self._params[:, 0]
         if self.realism.latency or self.randomisation is not None:  # the previous command, then this one
-            before = self._poses
-            self._poses = integrate(before, self._velocity[:, 0], self._velocity[:, 1], np.minimum(latency, self.task.dt))
+            self._poses = integrate(self._poses, self._velocity[:, 0], self._velocity[:, 1], np.minimum(latency, self.task.dt))
             self._poses = integrate(self._poses, v, w, np.maximum(self.task.dt - latency, 0.0))
         else:
             self._poses = integrate(self._poses, v, w, self.task.dt)
@@ -273,10 +271,10 @@ class BatchedNavEnv:
         recent = np.maximum(self.task.dt - latency, 0.0)[:, None]  # s this step's command was in force
         lags = np.broadcast_to(self._lags, (self.n_envs, len(self._lags)))
         near = np.minimum(lags, recent)
-        out = integrate(poses[:, None, :], -v[:, None] * near, -w[:, None] * near, 1.0)
+        out = sweep_poses(poses, v, w, near)
         older = lags - near
         if older.any():
-            out = integrate(out, -self._velocity[:, 0, None] * older, -self._velocity[:, 1, None] * older, 1.0)
+            out = sweep_poses(out, self._velocity[:, 0], self._velocity[:, 1], older)
         return out
 
     def _check_actions(self, actions) -> np.ndarray:
