@@ -1,7 +1,8 @@
 """Procedurally generated arenas: the worlds the ``general`` preset trains in, and the held-out test set.
 
 An arena is a rectangle with sides of 3-5 m (non-square), 0-8 obstacles (cylinders of radius 0.08-0.30 m,
-boxes, slanted walls), a random spawn and four evaluation goals near the corners. A generated world is kept
+boxes, slanted walls, and pockets: two or three boxes joined into an L or a U, the concave trap of the paper's
+stage3 that separate obstacles never form), a random spawn and four evaluation goals near the corners. A generated world is kept
 only when every point with the goals' clearance (0.3 m) lies in one connected piece of the space the robot
 fits through (clearance >= ROBOT_RADIUS + 0.05 m on a 5 cm grid): then a free path joins any start to any
 goal. Generation is deterministic for its seed sequence; training worlds draw from ``(TRAINING, run seed,
@@ -90,51 +91,87 @@ def write_world(world: World, path: Path, comment: str = "") -> None:
 
 
 def _attempt(rng: np.random.Generator, name: str) -> World | None:
+    """Obstacles are placed one at a time, each redrawn (up to 20 times) until the arena stays connected and
+    the floor markers stay clear, so the drawn count is the count built; then the spawn and the goals."""
     width, height = (float(round(v, 2)) for v in rng.uniform(*SIDE, size=2))
-    walls = _outer_walls(width, height)
-    cylinders: list[dict] = []
     markers = [(0.2, 0.2), (width - 0.2, 0.2), (width - 0.2, height - 0.2), (0.2, height - 0.2)]
-    for _ in range(int(rng.integers(0, MAX_OBSTACLES + 1))):
-        kind = rng.choice(["cylinder", "box", "slanted wall"])
-        centre = [round(float(rng.uniform(0.5, width - 0.5)), 3), round(float(rng.uniform(0.5, height - 0.5)), 3)]
-        if kind == "cylinder":
-            cylinders.append({"center": centre, "radius": round(float(rng.uniform(*CYLINDER_RADIUS)), 3)})
-        elif kind == "box":
-            size = [round(float(rng.uniform(0.2, 0.8)), 3), round(float(rng.uniform(0.2, 0.6)), 3)]
-            walls.append({"center": centre, "size": size, "yaw_deg": round(float(rng.uniform(0, 180)), 1)})
-        else:
-            size = [round(float(rng.uniform(0.6, 1.5)), 3), 0.1]
-            walls.append({"center": centre, "size": size, "yaw_deg": round(float(rng.uniform(0, 180)), 1)})
+    goals = [_corner_goal(rng, cx, cy, width, height) for cx, cy in ((0, 0), (width, 0), (width, height), (0, height))]
     data = {
         "name": name,
-        "description": f"generated {width} x {height} m arena, {len(walls) - 4 + len(cylinders)} obstacles",
+        "description": "",
         "bounds": {"xmin": 0.0, "xmax": width, "ymin": 0.0, "ymax": height},
         "spawn": {"x": 0.0, "y": 0.0, "yaw": 0.0},  # placeholder until the free space is known
-        "walls": walls,
-        "cylinders": cylinders,
+        "walls": _outer_walls(width, height),
+        "cylinders": [],
         "training_goals": {"xmin": 0.2, "xmax": width - 0.2, "ymin": 0.2, "ymax": height - 0.2,
                            "clearance": GOAL_CLEARANCE},
-        "evaluation_goals": [[width / 2, height / 2]],
+        "evaluation_goals": goals,
         "markers": {"dictionary": "DICT_APRILTAG_36h11", "size": 0.15,
                     "items": [{"id": 100 + i, "center": list(m)} for i, m in enumerate(markers)]},
         "camera": {"height": round(max(2.8, 0.7 * max(width, height)), 2)},
     }
-    draft = World.model_validate(data)
-    goal_cells, xs, ys = _goal_cells(draft, width, height)
-    if goal_cells is None or draft.obstacles.clearance(np.array(markers)).min() < MARKER_CLEARANCE:
+    keep_clear = np.array(markers + [tuple(g) for g in goals])
+    needed = np.r_[np.full(len(markers), MARKER_CLEARANCE), np.full(len(goals), GOAL_CLEARANCE)]
+    placed = 0
+    for _ in range(int(rng.integers(0, MAX_OBSTACLES + 1))):
+        for _ in range(20):
+            walls, cylinders = _obstacle(rng, width, height)
+            trial = {**data, "walls": data["walls"] + walls, "cylinders": data["cylinders"] + cylinders}
+            draft = World.model_validate(trial)
+            if (draft.obstacles.clearance(keep_clear) >= needed).all() \
+                    and _goal_cells(draft, width, height)[0] is not None:
+                data, placed = trial, placed + 1
+                break
+    data["description"] = f"generated {width} x {height} m arena, {placed} obstacles"
+    goal_cells, xs, ys = _goal_cells(World.model_validate(data), width, height)
+    if goal_cells is None:
         return None
-    free = np.argwhere(goal_cells)
+    gx, gy = np.meshgrid(xs, ys)
+    far = np.all([np.hypot(gx - x, gy - y) >= 1.0 for x, y in goals], axis=0)
+    free = np.argwhere(goal_cells & far)
+    if len(free) == 0:
+        return None
     spawn = free[rng.integers(len(free))]
-    sx, sy = float(xs[spawn[1]]), float(ys[spawn[0]])
-    goals = []
-    for cx, cy in ((0, 0), (width, 0), (width, height), (0, height)):
-        goal = _corner_goal(draft, rng, cx, cy, width, height, (sx, sy))
-        if goal is None:
-            return None
-        goals.append(goal)
-    data["spawn"] = {"x": round(sx, 3), "y": round(sy, 3), "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
-    data["evaluation_goals"] = goals
+    data["spawn"] = {"x": round(float(xs[spawn[1]]), 3), "y": round(float(ys[spawn[0]]), 3),
+                     "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
     return parse_world(data, source=f"<generated {name}>")
+
+
+def _obstacle(rng: np.random.Generator, width: float, height: float) -> tuple[list[dict], list[dict]]:
+    """One obstacle as (walls, cylinders): a cylinder, a box, a slanted wall or a pocket."""
+    kind = rng.choice(["cylinder", "box", "slanted wall", "pocket"])
+    centre = [round(float(rng.uniform(0.5, width - 0.5)), 3), round(float(rng.uniform(0.5, height - 0.5)), 3)]
+    if kind == "cylinder":
+        return [], [{"center": centre, "radius": round(float(rng.uniform(*CYLINDER_RADIUS)), 3)}]
+    if kind == "pocket":
+        return _pocket(rng, centre), []
+    if kind == "box":
+        size = [round(float(rng.uniform(0.2, 0.8)), 3), round(float(rng.uniform(0.2, 0.6)), 3)]
+    else:
+        size = [round(float(rng.uniform(0.6, 1.5)), 3), 0.1]
+    return [{"center": centre, "size": size, "yaw_deg": round(float(rng.uniform(0, 180)), 1)}], []
+
+
+def _pocket(rng: np.random.Generator, centre: list[float]) -> list[dict]:
+    """A base box with an arm at one end (L) or both (U), the arms splayed by up to 30 degrees: a concave
+    pocket 0.6-1.2 m wide and 0.5-1.0 m deep that a policy heading for a goal behind it can drive into."""
+    theta = float(rng.uniform(-math.pi, math.pi))
+    base, depth, thick = float(rng.uniform(0.6, 1.2)), float(rng.uniform(0.5, 1.0)), float(rng.uniform(0.15, 0.4))
+    u, n = np.array([math.cos(theta), math.sin(theta)]), np.array([-math.sin(theta), math.cos(theta)])
+    c = np.asarray(centre, float)
+
+    def box(mid: np.ndarray, length: float, direction: np.ndarray) -> dict:
+        yaw = math.degrees(math.atan2(direction[1], direction[0])) % 180
+        return {"center": [round(float(v), 3) for v in mid], "size": [round(length, 3), round(thick, 3)],
+                "yaw_deg": round(yaw, 1)}
+
+    boxes = [box(c, base + thick, u)]
+    for side in (1, -1)[: int(rng.integers(1, 3))]:  # the + end always, the - end for a U
+        splay = side * float(rng.uniform(-math.pi / 6, math.pi / 6))
+        arm = math.cos(splay) * n + math.sin(splay) * u
+        root = c + side * u * base / 2
+        boxes.append(box(root + arm * (depth / 2), depth + thick / 2, arm))
+    return boxes
 
 
 def _outer_walls(width: float, height: float) -> list[dict]:
@@ -160,12 +197,7 @@ def _goal_cells(world: World, width: float, height: float):
     return (goal_cells if len(parts) == 1 else None), xs, ys
 
 
-def _corner_goal(world: World, rng, cx: float, cy: float, width: float, height: float, spawn) -> list[float] | None:
-    """A goal 0.45-0.8 m from both walls of one corner, with the goal clearance and 1 m from the spawn."""
-    for _ in range(50):
-        dx, dy = rng.uniform(*CORNER_INSET, size=2)
-        x = dx if cx == 0 else width - dx
-        y = dy if cy == 0 else height - dy
-        if math.hypot(x - spawn[0], y - spawn[1]) >= 1.0 and world.clearance(x, y) >= GOAL_CLEARANCE:
-            return [round(float(x), 3), round(float(y), 3)]
-    return None
+def _corner_goal(rng: np.random.Generator, cx: float, cy: float, width: float, height: float) -> list[float]:
+    """A goal 0.45-0.8 m from both walls of one corner (obstacles are then kept 0.3 m clear of it)."""
+    dx, dy = rng.uniform(*CORNER_INSET, size=2)
+    return [round(float(dx if cx == 0 else width - dx), 3), round(float(dy if cy == 0 else height - dy), 3)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from collections import deque
 
 import numpy as np
@@ -57,8 +58,10 @@ def test_generated_arenas_follow_the_rules():
     worlds = [procgen.training_world(7, k) for k in range(40)]
     sides = np.array([[w.bounds.xmax - w.bounds.xmin, w.bounds.ymax - w.bounds.ymin] for w in worlds])
     assert sides.min() >= 3.0 and sides.max() <= 5.0 and not np.allclose(sides[:, 0], sides[:, 1])
-    counts = [len(w.walls) - 4 + len(w.cylinders) for w in worlds]
-    assert min(counts) >= 0 and max(counts) <= 8 and len(set(counts)) >= 5
+    counts = [int(re.search(r"(\d+) obstacles", w.description).group(1)) for w in worlds]
+    assert min(counts) >= 0 and max(counts) <= 8 and len(set(counts)) >= 7
+    assert sum(c == 0 for c in counts) <= 10  # each obstacle is redrawn, not the whole arena: no pile-up at 0
+    assert any(len(w.walls) - 4 + len(w.cylinders) > c for w, c in zip(worlds, counts))  # pockets: 2-3 boxes
     radii = [c.radius for w in worlds for c in w.cylinders]
     assert radii and min(radii) >= 0.08 and max(radii) <= 0.30
     assert any(abs(b.yaw_deg) % 90 > 1 for w in worlds for b in w.walls[4:])  # slanted boxes and walls

@@ -2,7 +2,7 @@
 name: held-out-12
 description: generated 4.63 x 3.01 m arena, 5 obstacles
 bounds: {xmin: 0.0, xmax: 4.63, ymin: 0.0, ymax: 3.01}
-spawn: {x: 1.475, y: 0.475, yaw: 1.764}
+spawn: {x: 2.225, y: 0.325, yaw: -2.292}
 walls:
 - center: [4.705, 1.505]
   size: [0.15, 3.31]
@@ -16,28 +16,29 @@ walls:
 - center: [2.315, -0.075]
   size: [4.93, 0.15]
   yaw_deg: 0.0
-- center: [3.48, 1.824]
-  size: [0.723, 0.389]
-  yaw_deg: 50.4
-- center: [3.418, 2.215]
-  size: [1.346, 0.1]
-  yaw_deg: 109.7
-- center: [1.347, 1.879]
-  size: [0.494, 0.337]
-  yaw_deg: 99.1
-- center: [2.876, 0.844]
-  size: [0.715, 0.584]
+- center: [1.121, 2.225]
+  size: [1.464, 0.1]
   yaw_deg: 112.1
-- center: [1.149, 2.019]
-  size: [1.372, 0.1]
-  yaw_deg: 16.7
-cylinders: []
+- center: [2.97, 0.791]
+  size: [1.213, 0.244]
+  yaw_deg: 60.3
+- center: [2.765, 1.226]
+  size: [1.013, 0.244]
+  yaw_deg: 178.2
+- center: [2.914, 1.99]
+  size: [1.028, 0.1]
+  yaw_deg: 96.1
+cylinders:
+- center: [3.244, 2.223]
+  radius: 0.1
+- center: [3.547, 1.971]
+  radius: 0.174
 training_goals: {xmin: 0.2, xmax: 4.43, ymin: 0.2, ymax: 2.8099999999999996, clearance: 0.3}
 evaluation_goals:
-- [0.458, 0.683]
-- [3.921, 0.616]
-- [3.993, 2.513]
-- [0.481, 2.368]
+- [0.613, 0.737]
+- [3.949, 0.755]
+- [4.015, 2.462]
+- [0.658, 2.279]
 markers:
   dictionary: DICT_APRILTAG_36h11
   size: 0.15
