@@ -11,7 +11,7 @@ import torch
 from agent.live import LivePolicy, observed_ranges, state_vector
 from agent.model_file import action_spec, load_model, observation_spec, save_model
 from agent.networks import PAPER_NETWORK, build_q_network
-from conftest import shipped_model
+from helpers import shipped_model
 from sim import kinematics, lidar
 from sim.lidar import LidarModel
 from sim.task import TaskConfig

@@ -10,7 +10,7 @@ import time
 import pytest
 
 from arena.processes import ProcessGroup, arena_argv
-from conftest import PYTHON, REPO
+from helpers import PYTHON, REPO
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import decode_json, subscribe

@@ -22,7 +22,7 @@ from evaluation.db import create_engine
 from evaluation.settings import Settings
 from wire import keys
 
-from conftest import REPO
+from helpers import REPO
 
 COMPOSE = REPO / "docker-compose.yml"
 ROUTER = "tcp/router:7447"

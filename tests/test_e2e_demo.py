@@ -8,7 +8,7 @@ import re
 import sqlite3
 import subprocess
 
-from conftest import PYTHON, REPO, free_port, shipped_model
+from helpers import PYTHON, REPO, free_port, shipped_model
 
 
 def test_demo_runs_an_unattended_session_end_to_end(zenoh_ports, tmp_path):

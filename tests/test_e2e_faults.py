@@ -9,7 +9,7 @@ import time
 import pytest
 
 from arena.pipeline import Pipeline
-from conftest import free_port, shipped_model
+from helpers import free_port, shipped_model
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import subscribe

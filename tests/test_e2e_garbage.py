@@ -16,7 +16,7 @@ import pytest
 import zenoh
 
 from arena.pipeline import Pipeline
-from conftest import free_port, shipped_model
+from helpers import free_port, shipped_model
 from e2e_helpers import finished_trials, start_next_trial, until
 from wire import codecs, keys
 from wire.codecs import DecodeError

@@ -12,7 +12,7 @@ import numpy as np
 import yaml
 
 from arena.pipeline import Pipeline, RobotSpec
-from conftest import free_port, shipped_model
+from helpers import free_port, shipped_model
 from e2e_helpers import finished_trials, start_next_trial, until
 from sim.world import WORLDS_DIR
 

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from conftest import REPO, shipped_model
+from helpers import REPO, shipped_model
 
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))

@@ -24,7 +24,7 @@ from evaluation.models import Outcome
 from evaluation.schemas import Pose, Sample, Slot
 from evaluation.store import Store
 from arena.processes import terminate
-from conftest import free_port
+from helpers import free_port
 
 
 def listening_addresses(port: int) -> set[str]:

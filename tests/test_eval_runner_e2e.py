@@ -8,7 +8,7 @@ import time
 import pytest
 
 from arena.processes import ProcessGroup, arena_argv
-from conftest import REPO
+from helpers import REPO
 from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_protocol import RunnerError

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import SHARED
+from helpers import SHARED
 from tracker.aprilparams import detect_markers
 from tracker.corner_match import load_apriltag_reference, match_corners
 

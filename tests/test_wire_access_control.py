@@ -9,7 +9,7 @@ import time
 import pytest
 import zenoh
 
-from conftest import REPO
+from helpers import REPO
 from wire import codecs, keys
 from wire.session import ZenohOptions, open_session
 from wire.subscriber import subscribe

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from conftest import PYTHON, REPO
+from helpers import PYTHON, REPO
 from wire import codecs, keys
 from wire.session import ZenohOptions, build_config, open_session
 from wire.subscriber import MalformedCounter, subscribe

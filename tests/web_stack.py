@@ -15,7 +15,7 @@ import httpx
 import pytest
 
 from arena.processes import terminate
-from conftest import PYTHON, REPO, free_port
+from helpers import PYTHON, REPO, free_port
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
