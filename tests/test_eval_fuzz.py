@@ -17,8 +17,8 @@ from evaluation.app import app_factory
 from evaluation.schemas import Plan, Point, Pose, Sample, SessionCreate, Slot
 from evaluation.settings import Settings
 from evaluation.store import Store
+from helpers import TOKEN
 
-TOKEN = "fuzz-token-0123456789abcdef"
 # Examples and fuzzing (valid and invalid data); the coverage phase takes minutes to generate its cases.
 # Extra query parameters are off: schemathesis can generate one whose value serialises to nothing (an empty
 # list), then flags the 200 the server rightly gives; test_eval_api checks unknown parameters are refused.

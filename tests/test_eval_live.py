@@ -19,18 +19,14 @@ from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig
 from evaluation.schemas import Plan, Point, SessionCreate
 from evaluation.settings import Settings
-from evaluation.store import Store
 from wire.session import open_session
-
-TOKEN = "live-test-token-0123456789"
 
 
 @pytest.fixture
-def service(tmp_path, zenoh_ports):
+def service(store, token, tmp_path, zenoh_ports):
     """The service app with a real runner, under uvicorn on a free loopback port."""
-    store = Store.open(f"sqlite:///{tmp_path / 'arena.db'}")
     runner = Runner(store, open_session(), RunnerConfig(sim=True, live_rate=15.0))
-    app = app_factory(Settings(data_dir=tmp_path, token=TOKEN, static_dir=None), runner=runner, store=store)
+    app = app_factory(Settings(data_dir=tmp_path, token=token, static_dir=None), runner=runner, store=store)
     sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning"))
@@ -39,12 +35,11 @@ def service(tmp_path, zenoh_ports):
     while not server.started:
         time.sleep(0.02)
     url = f"http://127.0.0.1:{sock.getsockname()[1]}"
-    with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=10) as client:
+    with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=10) as client:
         yield client, runner, store
     server.should_exit = True
     thread.join(15)
     sock.close()
-    store.close()
 
 
 def read(client: httpx.Client, until, path: str = "/api/live/stream", headers=None, timeout: float = 15.0):

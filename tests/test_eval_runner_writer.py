@@ -3,20 +3,11 @@ trial closed behind the writer's back costs only its own samples."""
 
 from __future__ import annotations
 
-import pytest
-
 from evaluation.models import Outcome
 from evaluation.schemas import Message, Plan, Point, Pose, Sample, SessionCreate, Slot
 from evaluation.store import Store
 from evaluation.trial_writer import TrialWriter
 from wire.codecs import TWIST, encode_twist
-
-
-@pytest.fixture
-def store(tmp_path):
-    store = Store.open(f"sqlite:///{tmp_path / 'arena.db'}")
-    yield store
-    store.close()
 
 
 def _trial(store: Store, ns: str) -> int:

@@ -32,16 +32,10 @@ def postgres():
 
 @pytest.fixture(params=["sqlite", "postgresql"])
 def db_url(request, tmp_path) -> str:
+    """Overrides conftest's db_url, so each test here, and the shared ``store`` fixture, runs on both backends."""
     if request.param == "sqlite":
         return f"sqlite:///{tmp_path / 'arena.db'}"
     return request.getfixturevalue("postgres").new_database()
-
-
-@pytest.fixture
-def store(db_url):
-    s = Store.open(db_url)
-    yield s
-    s.close()
 
 
 def new_session(store: Store, namespace: str = "tb3_1", world: str = "stage2", algorithm: str = "dqn", reps: int = 2):

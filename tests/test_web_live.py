@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from web_stack import NS, browser, lan_address, needs_chromium, page, screenshot, stack  # noqa: F401 - fixtures
+from web_stack import NS, lan_address, needs_chromium, screenshot
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import subscribe

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from web_stack import NS, browser, needs_chromium, page, screenshot, stack  # noqa: F401 - fixtures
+from web_stack import NS, needs_chromium, screenshot
 
 pytestmark = needs_chromium
 expect = pytest.importorskip("playwright.sync_api").expect

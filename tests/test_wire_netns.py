@@ -12,7 +12,7 @@ import pytest
 
 import netns
 from arena.processes import ProcessGroup, arena_argv
-from helpers import PYTHON, REPO
+from helpers import PYTHON
 
 REASON = netns.available()
 pytestmark = pytest.mark.skipif(REASON is not None, reason=str(REASON))

@@ -1,5 +1,8 @@
 """The real stack the dashboard tests drive: `arena serve` (uvicorn, temp SQLite) on a free loopback port,
-the virtual robot and a scripted agent over Zenoh, and Debian's headless Chromium through Playwright."""
+the virtual robot and a scripted agent over Zenoh, and Debian's headless Chromium through Playwright.
+
+conftest.py registers this module as a plugin (pytest_plugins), so its fixtures (stack, browser, page) reach
+every test without an import; the tests import only its plain names (NS, needs_chromium, screenshot, ...)."""
 
 from __future__ import annotations
 
