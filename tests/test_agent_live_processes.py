@@ -10,7 +10,7 @@ import time
 import pytest
 
 from arena.processes import ProcessGroup, arena_argv
-from helpers import PYTHON, REPO
+from helpers import PYTHON, REPO, wait_until
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import decode_json, subscribe
@@ -39,14 +39,9 @@ class Watch:
         with self._lock:
             self.status = status
 
-    def until(self, condition, timeout: float, what: str):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            value = condition()
-            if value:
-                return value
-            time.sleep(0.05)
-        raise AssertionError(f"timed out waiting for {what}; agent status {self.status}, odom {self.odom}")
+    def describe(self) -> str:
+        """What was last heard, for a failed wait."""
+        return f"agent status {self.status}, odom {self.odom}"
 
 
 def _send_goal(session, watch: Watch, x: float, y: float) -> None:
@@ -58,7 +53,7 @@ def _send_goal(session, watch: Watch, x: float, y: float) -> None:
         time.sleep(0.2)
         return watch.status.get("goal") == [x, y]
 
-    watch.until(accepted, 30, "the agent to accept the goal")
+    wait_until(accepted, 30, "the agent to accept the goal", detail=watch.describe)
 
 
 @pytest.fixture
@@ -81,9 +76,10 @@ def test_live_agent_drives_the_virtual_robot_to_a_stage1_goal(processes):
     assert [str(t.ok.key_expr) for t in tokens] == [keys.agent_alive(NS)]
     goal = (-1.0, 1.2)  # behind and to the left of the spawn (0, 0, facing +x): the policy must turn
     _send_goal(session, watch, *goal)
-    watch.until(lambda: watch.odom and math.hypot(watch.odom.x - goal[0], watch.odom.y - goal[1]) < 0.25,
-                timeout=60, what="the robot to reach the goal")
-    status = watch.until(lambda: watch.status.get("reason") == "goal reached" and watch.status, 10, "the hold")
+    wait_until(lambda: watch.odom and math.hypot(watch.odom.x - goal[0], watch.odom.y - goal[1]) < 0.25,
+               60, "the robot to reach the goal", detail=watch.describe)
+    status = wait_until(lambda: watch.status.get("reason") == "goal reached" and watch.status, 10, "the hold",
+                        detail=watch.describe)
     assert status["state"] == "holding" and status["algorithm"] == "ddqn" and status["latency_ms"] < 1000
     assert group.stop(agent) == 0 and "stopped" in agent.lines[-1]
 
@@ -96,10 +92,11 @@ def test_robot_is_commanded_to_stop_when_the_pose_source_dies(processes):
     group.wait_for_line(agent, "ready", timeout=60)
     watch = Watch(session)
     _send_goal(session, watch, 1.5, -1.5)
-    watch.until(lambda: watch.status.get("state") == "driving", 30, "the agent to drive")
+    wait_until(lambda: watch.status.get("state") == "driving", 30, "the agent to drive", detail=watch.describe)
     group.kill(relay)
     killed = time.monotonic()
-    watch.until(lambda: watch.status.get("reason") == "pose stale", 10, "the agent to notice the stale pose")
+    wait_until(lambda: watch.status.get("reason") == "pose stale", 10, "the agent to notice the stale pose",
+               detail=watch.describe)
     time.sleep(1.0)
     late = []
     while not watch.cmds.empty():

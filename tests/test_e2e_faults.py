@@ -9,7 +9,7 @@ import time
 import pytest
 
 from arena.pipeline import Pipeline
-from helpers import free_port, shipped_model
+from helpers import free_port, shipped_model, wait_until
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import subscribe
@@ -38,23 +38,19 @@ def _start_trial(pipe: Pipeline, world: str = "stage1") -> dict:
 
 
 def _running_trial(pipe: Pipeline, session_id: int, timeout: float = 30.0) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        running = [t for t in pipe.api.get(f"/api/sessions/{session_id}/trials") if t["outcome"] is None]
-        if running:
-            return running[0]
-        time.sleep(0.1)
-    raise AssertionError("no trial started")
+    """The session's running trial. No check_alive: these tests kill parts on purpose."""
+    def running() -> dict | None:
+        return next((t for t in pipe.api.get(f"/api/sessions/{session_id}/trials") if t["outcome"] is None), None)
+
+    return wait_until(running, timeout, "a trial to start", period=0.1)
 
 
 def _outcome(pipe: Pipeline, trial_id: int, timeout: float = 10.0) -> dict:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    def ended() -> dict | None:
         trial = pipe.api.get(f"/api/trials/{trial_id}")
-        if trial["outcome"] is not None:
-            return trial
-        time.sleep(0.1)
-    raise AssertionError(f"trial {trial_id} was never ended")
+        return trial if trial["outcome"] is not None else None
+
+    return wait_until(ended, timeout, f"trial {trial_id} to be ended", period=0.1)
 
 
 def _first_stop_after(inbox: queue.Queue, t0: float, timeout: float = 3.0) -> float:

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
+from helpers import wait_until
 from tracker.sources import CORRUPT, DISCONNECTED, MALFORMED, TRUNCATED, WRONG_SIZE, SourceError, open_source
 
 W, H = 64, 48
@@ -145,15 +146,6 @@ class MjpegServer:
         self._httpd.server_close()
 
 
-def _wait_until(condition, timeout: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(0.05)
-    return False
-
-
 def test_stream_hands_out_the_newest_frame_and_survives_a_dropped_connection():
     server = MjpegServer()
     source = open_source(f"http://127.0.0.1:{server.port}/stream.mjpg")
@@ -164,11 +156,11 @@ def test_stream_hands_out_the_newest_frame_and_survives_a_dropped_connection():
         assert server.sent - number_of(frame.image) <= 25, "a stale buffered frame was handed out"
         assert source.status().dropped > 10 and source.status().connected
         server.stop()
-        assert _wait_until(lambda: source.status().faults.get(DISCONNECTED, 0) >= 1)
+        wait_until(lambda: source.status().faults.get(DISCONNECTED, 0) >= 1, 20, "a disconnect fault")
         status = source.status()
         assert not status.connected and not source.ended and "reopening" in status.last_fault
         server = MjpegServer(port=server.port)  # the stream comes back
-        assert _wait_until(lambda: source.status().connected)
+        wait_until(lambda: source.status().connected, 20, "the source to reconnect")
         frame = source.read(timeout=10)
         assert frame is not None and number_of(frame.image) <= server.sent
     finally:
@@ -198,16 +190,19 @@ def test_zenoh_frames_carry_their_stamps_and_bad_messages_are_counted(zenoh_port
         assert frame.t == pytest.approx(100.25) and number_of(frame.image) == 1 and source.status().connected
 
         pub.put(b"\x00\x01\x00\x00garbage")
-        assert _wait_until(lambda: source.status().faults.get(MALFORMED) == 1)
+        wait_until(lambda: source.status().faults.get(MALFORMED) == 1, 20, "one malformed-message fault")
         pub.put(codecs.encode_compressed_image(b"not a jpeg", 101.0))
-        assert _wait_until(lambda: source.read(timeout=0.1) is None and source.status().faults.get(CORRUPT) == 1)
+        wait_until(lambda: source.read(timeout=0.1) is None and source.status().faults.get(CORRUPT) == 1, 20,
+                   "no frame and one corrupt-frame fault")
         pub.put(codecs.encode_compressed_image(jpeg(2, size=(32, 24)), 102.0))
-        assert _wait_until(lambda: source.read(timeout=0.1) is None and source.status().faults.get(WRONG_SIZE) == 1)
+        wait_until(lambda: source.read(timeout=0.1) is None and source.status().faults.get(WRONG_SIZE) == 1, 20,
+                   "no frame and one wrong-size fault")
 
         dropped = source.status().dropped
         for n in range(10, 15):
             pub.put(codecs.encode_compressed_image(jpeg(n), 110.0 + n))
-        assert _wait_until(lambda: source.status().dropped == dropped + 4), "the last frame must replace the others"
+        wait_until(lambda: source.status().dropped == dropped + 4, 20,
+                   "4 frames dropped: the last frame must replace the others")
         frame = source.read(timeout=5)
         assert number_of(frame.image) == 14 and frame.t == pytest.approx(124.0)
     finally:

@@ -15,10 +15,6 @@ from wire.session import ZenohOptions, build_config, open_session
 from wire.subscriber import MalformedCounter, subscribe
 
 
-def _wait(q: queue.Queue, timeout: float = 10.0):
-    return q.get(timeout=timeout)
-
-
 def test_two_processes_exchange_cmd_vel_and_scan(zenoh_ports):
     proc = subprocess.Popen([PYTHON, str(REPO / "tests/procs/scan_echo.py"), "tb3_1"], stdout=subprocess.PIPE, text=True, cwd=REPO)
     try:
@@ -63,7 +59,7 @@ def test_malformed_payloads_are_counted_and_subscriber_keeps_working(zenoh_ports
         deadline = time.monotonic() + 5
         last = None
         while last != (0.15, 1.5) and time.monotonic() < deadline:
-            last = _wait(good)
+            last = good.get(timeout=10.0)
         assert last == (0.15, 1.5)
         assert counter.snapshot() == {"tb3_9/cmd_vel": 4}
     finally:
