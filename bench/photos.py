@@ -15,9 +15,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from bench.corner_match import APRILTAG_PIXEL_OFFSET, load_apriltag_reference, match_corners
 from bench.report import table, write_section
-from tracker.aprilparams import detect_markers
-from tracker.corner_match import APRILTAG_PIXEL_OFFSET, load_apriltag_reference, match_corners
+from tracker.photo_detector import detect_markers
 
 PHOTOS = Path(__file__).resolve().parents[2] / "shared" / "data" / "apriltag-swarmathon"
 DICTIONARY = "DICT_APRILTAG_36h11"
@@ -65,7 +65,7 @@ def main() -> None:
     photos = [(cv2.imread(str(p)), load_apriltag_reference(p.with_suffix(".txt"))[1]) for p in sorted(PHOTOS.glob("*.jpg"))]
     total = sum(len(ref) for _, ref in photos)
     detectors = {"OpenCV default ArucoDetector": default_detector,
-                 "tuned (tracker.aprilparams.detect_markers)": tuned_detector}
+                 "tuned (tracker.photo_detector.detect_markers)": tuned_detector}
     results = {name: accuracy(detect, photos) for name, detect in detectors.items()}
     for name, ms in timings_ms(detectors, photos, args.repeats).items():
         results[name]["ms"] = ms

@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import logging
 from pathlib import Path
 
 from evaluation.runner_options import add_runner_args
 from evaluation.settings import DEFAULT_HOST, DEFAULT_PORT
 from wire.options import add_zenoh_args
-
-log = logging.getLogger(__name__)
 
 
 def register(subparsers) -> None:
@@ -31,16 +28,10 @@ def register(subparsers) -> None:
 
 
 def _runner(args: argparse.Namespace, store, settings):
-    """The trial runner, or None with --no-runner or when evaluation.runner is not part of this install."""
+    """The trial runner, or None with --no-runner."""
     if args.no_runner:
         return None
-    try:
-        from evaluation.runner import create_runner
-    except ModuleNotFoundError as exc:
-        if exc.name != "evaluation.runner":
-            raise
-        log.warning("evaluation.runner is not installed: serving without a trial runner")
-        return None
+    from evaluation.runner import create_runner
     from evaluation.runner_options import runner_config
     from wire.options import zenoh_options
 

@@ -8,13 +8,19 @@ AprilTag 3 itself missed, e.g. steep cube sides).
 
 from __future__ import annotations
 
+import sys
+
 import cv2
 import numpy as np
 import pytest
 
-from helpers import SHARED
-from tracker.aprilparams import detect_markers
-from tracker.corner_match import load_apriltag_reference, match_corners
+from helpers import REPO, SHARED
+from tracker.photo_detector import detect_markers
+
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from bench.corner_match import load_apriltag_reference, match_corners  # noqa: E402
 
 PHOTOS = SHARED / "data" / "apriltag-swarmathon"
 

@@ -31,8 +31,9 @@ from sim.camera import CameraInfo, CameraInfoError, undistort_pixels
 from sim.markers import modules
 from sim.world import World
 from sim.yaml_file import read_yaml
-from tracker.aprilparams import detect_markers
+from tracker.detector import to_gray
 from tracker.marker_edges import refined_corners
+from tracker.photo_detector import detect_markers
 
 log = logging.getLogger(__name__)
 
@@ -161,7 +162,7 @@ def _observe(frames: Iterable[np.ndarray], world: World, camera: CameraInfo, par
                 raise CalibrationError(f"marker {marker_id} appears {copies} times in frame {k}: the floor "
                                        f"markers must be unique; cover or remove the extra copies")
             quad = corners[ids_here.index(marker_id)]
-            fine = refined_corners(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), quad, cells, camera)
+            fine = refined_corners(to_gray(image), quad, cells, camera)
             seen.setdefault(marker_id, []).append(undistorted_pixels(quad, camera) if fine is None else fine)
         stray = sorted(set(ids_here) - wanted)
         if stray and k == 0:

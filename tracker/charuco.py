@@ -25,6 +25,7 @@ import yaml
 from sim.camera import CameraInfo
 from sim.markers import aruco_dictionary
 from tracker.calibration import CalibrationError
+from tracker.detector import to_gray
 
 MIN_CORNERS = 6  # per view
 MIN_TILT_SPREAD_DEG = 15.0  # board tilt must vary this much about both image axes
@@ -62,15 +63,11 @@ class BoardView:
     object_points: np.ndarray  # (N, 3) float32, the same corners on the board, metres
 
 
-def _gray(image: np.ndarray) -> np.ndarray:
-    return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-
-
 def find_board(image: np.ndarray, spec: CharucoBoardSpec, detector: cv2.aruco.CharucoDetector | None = None) -> BoardView | None:
     """The board's corners in one image, or None when too few (or only collinear ones) are visible."""
     board = spec.board() if detector is None else detector.getBoard()
     detector = detector or cv2.aruco.CharucoDetector(board)
-    gray = _gray(image)
+    gray = to_gray(image)
     corners, ids, _, _ = detector.detectBoard(gray)
     if ids is None or len(ids) < MIN_CORNERS:
         return None

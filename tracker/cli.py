@@ -1,24 +1,14 @@
 """``arena track`` (offline replay) and ``arena tracker calibrate-camera | calibrate-arena | run``.
 
-Handlers import OpenCV and the tracker modules only when they run, so ``arena --help`` stays fast.
+``arena track`` and ``arena tracker run`` are declared next to their handlers (:mod:`tracker.replay`,
+:mod:`tracker.node`); the calibration handlers import their modules only when they run.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import itertools
 import sys
-
-
-def _optional(module: str):
-    """A tracker module that may not exist yet in this tree; any other import failure is a real error."""
-    try:
-        return importlib.import_module(module)
-    except ModuleNotFoundError as exc:
-        if exc.name != module:
-            raise
-        return None
 
 
 def _squares(text: str) -> tuple[int, int]:
@@ -36,18 +26,17 @@ def _positive(text: str) -> float:
 
 
 def register(subparsers) -> None:
-    replay = _optional("tracker.replay")
-    if replay is not None:
-        replay.add_track_command(subparsers)
+    from tracker.node import add_run_command
+    from tracker.replay import add_track_command
+
+    add_track_command(subparsers)
     parser = subparsers.add_parser("tracker", help="overhead-camera tracker: calibration and the live node",
                                    description="Calibrate the overhead camera and the floor, or run the live tracker.")
     parser.set_defaults(func=lambda args: parser.print_help() or 2)
     sub = parser.add_subparsers(dest="tracker_command", metavar="COMMAND")
     _add_calibrate_camera(sub)
     _add_calibrate_arena(sub)
-    node = _optional("tracker.node")
-    if node is not None:
-        node.add_run_command(sub)
+    add_run_command(sub)
 
 
 def _add_calibrate_camera(sub) -> None:

@@ -24,6 +24,7 @@ class Detection:
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
+    """A grey copy of a BGR or BGRA frame (a grey frame as it is): the tracker's one colour conversion."""
     if image.ndim == 2:
         return image
     if image.ndim == 3 and image.shape[2] in (3, 4):

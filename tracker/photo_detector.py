@@ -1,4 +1,8 @@
-"""ArUco detector settings for AprilTag 36h11 in real photographs, and a two-pass full-frame detection.
+"""The second marker detector: whole-frame, two-pass detection of AprilTag 36h11 in real photographs.
+
+The floor calibration (:mod:`tracker.calibration`) finds the floor markers with it, in a few still frames
+where time does not matter; the live tracker uses :class:`tracker.detector.MarkerDetector` (fast, inside
+crops around each robot's predicted marker).
 
 OpenCV's default ``DetectorParameters`` are tuned for large, crisp, printed ArUco markers. Real camera
 frames of AprilTags differ in three ways, each answered by one group of settings:
@@ -23,6 +27,7 @@ import cv2
 import numpy as np
 
 from sim.markers import aruco_dictionary
+from tracker.detector import to_gray
 
 UPSCALE = 1.5  # second pass, for markers too small to decode at the native resolution
 SHARPEN = 0.8  # unsharp-mask amount of the first pass (sigma 1 px)
@@ -40,14 +45,6 @@ def tuned_detector_parameters() -> cv2.aruco.DetectorParameters:
     return p
 
 
-def _gray(image: np.ndarray) -> np.ndarray:
-    if image.ndim == 2:
-        return image
-    if image.ndim == 3 and image.shape[2] in (3, 4):
-        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
-    raise ValueError(f"expected a BGR or grey image, got an array of shape {image.shape}")
-
-
 def _unsharp(gray: np.ndarray, amount: float) -> np.ndarray:
     blurred = cv2.GaussianBlur(gray, (0, 0), 1.0)
     return cv2.addWeighted(gray, 1.0 + amount, blurred, -amount, 0.0)
@@ -63,7 +60,7 @@ def detect_markers(image: np.ndarray, dictionary_name: str = "DICT_APRILTAG_36h1
     ``sharpen`` (0 turns it off); pass two, unless ``upscale`` is None, on the frame resized by ``upscale``.
     A marker found by both passes is kept from the first (same id, centres less than half a side apart).
     """
-    gray = _gray(image)
+    gray = to_gray(image)
     detector = cv2.aruco.ArucoDetector(aruco_dictionary(dictionary_name), params or tuned_detector_parameters())
     passes = [(1.0, _unsharp(gray, sharpen) if sharpen > 0 else gray)]
     if upscale and upscale != 1.0:
