@@ -19,6 +19,7 @@ RUN pip install "torch==2.13.0" ${TORCH_INDEX_URL:+--index-url "$TORCH_INDEX_URL
 
 COPY pyproject.toml README.md ./
 COPY arena arena
+COPY domain domain
 COPY wire wire
 COPY sim sim
 COPY agent agent

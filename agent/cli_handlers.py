@@ -17,7 +17,8 @@ def train_command(args: argparse.Namespace) -> int:
     from agent.config import GENERATED
     from agent.metrics import read_metrics
     from agent.plots import plot_training
-    from agent.train import METRICS, load_run_config, train
+    from agent.run_files import METRICS
+    from agent.train import load_run_config, train
     from wire.lifecycle import Shutdown
 
     out = Path(args.out)
@@ -62,7 +63,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
     from agent.model_file import load_model
     from agent.networks import configure_torch_for_cpu
     from agent.plots import plot_trajectories
-    from agent.train import task_config
+    from domain.task import task_config
     from sim.procgen import world_set
 
     if args.jitter[0] < 0 or args.jitter[1] < 0:
@@ -112,7 +113,8 @@ def _default_evaluation_dir(model_path: Path, world: str) -> Path:
 def plot_command(args: argparse.Namespace) -> int:
     from agent.metrics import read_metrics
     from agent.plots import plot_training
-    from agent.train import METRICS, load_run_config
+    from agent.run_files import METRICS
+    from agent.train import load_run_config
 
     runs = []
     for run in args.runs:

@@ -53,7 +53,7 @@ class TrainConfig:
     episodes: int = 3000
     seed: int = 1
     preset: str = "fast"
-    task: str = "paper"                    # sim.task.TaskConfig preset: "paper" or "released"
+    task: str = "paper"                    # domain.task.TaskConfig preset: "paper" or "released"
     n_envs: int = 32                       # env copies stepped together
     network: NetworkSpec = NetworkSpec()
     learner: LearnerConfig = LearnerConfig()

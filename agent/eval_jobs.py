@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 from agent.evaluate import DEFAULT_JITTER, Conditions
 
 if TYPE_CHECKING:
-    from sim.world import World
+    from domain.world import World
 
 
 @dataclass(frozen=True)
@@ -30,8 +30,8 @@ def _run(job: Job) -> dict:
     from agent.evaluate import evaluation_row, run_trials
     from agent.model_file import load_model
     from agent.networks import configure_torch_for_cpu
-    from agent.train import task_config
-    from sim.world import load_world
+    from domain.task import task_config
+    from domain.world import load_world
 
     configure_torch_for_cpu(1)
     model = load_model(job.model)

@@ -21,8 +21,8 @@ import torch
 
 from agent.config import GENERATED
 from agent.exploration import epsilon_greedy
-from agent.metrics import OUTCOMES
 from agent.model_file import QModel, check_model, reduction_of
+from domain.task import Outcome
 
 
 log = logging.getLogger(__name__)
@@ -102,7 +102,7 @@ def run_trials(model: QModel, world, task, trials: int = 25, epsilon: float = 0.
                 paths[i].append(info["pose"][i, :2].copy())
             steps[running] += 1
             outcome[running] = info["outcome"][running]
-    return [Trial(int(k // trials), OUTCOMES[int(outcome[k])], int(steps[k]), np.asarray(paths[k])) for k in range(n)]
+    return [Trial(int(k // trials), Outcome.of_code(outcome[k]), int(steps[k]), np.asarray(paths[k])) for k in range(n)]
 
 
 def _mean_std(values: list[float]) -> tuple[float | None, float | None]:

@@ -121,7 +121,7 @@ class AgentNode:
 def run_agent(args: argparse.Namespace) -> int:
     from agent.model_file import load_model
     from agent.networks import configure_torch_for_cpu
-    from agent.train import task_config
+    from domain.task import task_config
     from wire.lifecycle import Shutdown
     from wire.options import zenoh_options
     from wire.session import open_session

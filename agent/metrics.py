@@ -1,8 +1,9 @@
 """Per-episode training metrics as CSV, one line per finished episode, flushed as it is written.
 
 Columns: ``episode`` (0-based, in finishing order), ``return``, ``outcome`` (success / collision /
-timeout), ``steps``, ``epsilon`` (when the episode ended), ``loss`` (mean TD loss of the updates made while
-it ran; empty before learning starts), ``env_steps`` and ``wall_s`` (totals for the run when it ended).
+timeout: a :class:`domain.task.Outcome`), ``steps``, ``epsilon`` (when the episode ended), ``loss`` (mean
+TD loss of the updates made while it ran; empty before learning starts), ``env_steps`` and ``wall_s``
+(totals for the run when it ended).
 """
 
 from __future__ import annotations
@@ -12,8 +13,6 @@ import math
 from collections import deque
 from dataclasses import astuple, dataclass
 from pathlib import Path
-
-OUTCOMES = {1: "success", 2: "collision", 3: "timeout"}  # sim's info["outcome"] codes
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,8 @@ import torch
 from torch import nn
 
 from agent.networks import NetworkSpec, build_q_network
-from domain.scan import REDUCTIONS
+from domain.scan import OBS_RANGE_MAX, OBSERVED_BEAMS, REDUCTIONS, SCAN_BEAMS
+from domain.task import OBS_SIZE
 
 log = logging.getLogger(__name__)
 
@@ -52,12 +53,10 @@ class QModel:
 
 
 def observation_spec(reduction: str = "beam") -> dict:
-    """What the 26 inputs are, as the simulator defines them (one definition: sim.lidar, domain.scan);
-    ``reduction`` says how a scan becomes the 24 ranges (domain.scan.REDUCTIONS)."""
-    from sim import lidar
-
-    return {"size": len(lidar.OBSERVED_BEAMS) + 2, "beams": [int(b) for b in lidar.OBSERVED_BEAMS],
-            "scan_beams": lidar.LDS01.n_beams, "range_max": float(lidar.LDS01.range_max), "reduction": reduction,
+    """What the 26 inputs are (one definition: domain.scan, domain.task); ``reduction`` says how a scan
+    becomes the 24 ranges (domain.scan.REDUCTIONS)."""
+    return {"size": OBS_SIZE, "beams": [int(b) for b in OBSERVED_BEAMS], "scan_beams": SCAN_BEAMS,
+            "range_max": float(OBS_RANGE_MAX), "reduction": reduction,
             "layout": "ranges (m), heading to goal (rad), distance to goal (m)"}
 
 
@@ -67,7 +66,7 @@ def reduction_of(model: "QModel") -> str:
 
 
 def action_spec(task) -> dict:
-    """The discrete action set of ``task`` (a sim.task.TaskConfig)."""
+    """The discrete action set of ``task`` (a domain.task.TaskConfig)."""
     return {"angular_z": [float(a) for a in task.actions], "linear_x": float(task.linear_speed), "dt": float(task.dt)}
 
 

@@ -13,7 +13,8 @@ import numpy as np
 import torch
 from torch import nn
 
-OBS_SIZE = 26
+from domain.task import OBS_SIZE
+
 N_ACTIONS = 5
 
 

@@ -15,7 +15,7 @@ import shutil
 from pathlib import Path
 
 from agent.eval_jobs import Job, pooled, run_jobs
-from agent.train import MODEL, SNAPSHOTS
+from agent.run_files import MODEL, SNAPSHOTS
 
 
 def snapshots(run: Path, from_episode: int = 0) -> list[tuple[int, Path]]:

@@ -22,21 +22,16 @@ import torch
 from agent.config import TrainConfig
 from agent.exploration import epsilon_greedy
 from agent.learner import Learner
-from agent.metrics import OUTCOMES, EpisodeRecord, MetricsLog, RollingSuccess
+from agent.metrics import EpisodeRecord, MetricsLog, RollingSuccess
 from agent.model_file import action_spec, observation_spec, save_model
 from agent.networks import configure_torch_for_cpu
 from agent.replay import ReplayBuffer
-from sim.task import GoalSampler, Outcome, TaskConfig
+from agent.run_files import CHECKPOINT, CONFIG, METRICS, MODEL, REPLAY, SNAPSHOTS
+from domain import __version__
+from domain.task import Outcome, TaskConfig, task_config
+from domain.world import load_world
+from sim.goals import GoalSampler
 from sim.vec_env import BatchedNavEnv
-from sim.world import load_world
-
-CONFIG, METRICS, CHECKPOINT, REPLAY, MODEL = "config.json", "episodes.csv", "checkpoint.pt", "replay.npz", "model.pt"
-SNAPSHOTS = "snapshots"  # model_EPISODES.pt every config.snapshot_every episodes
-
-
-def task_config(name: str) -> TaskConfig:
-    """The task rules a run or a model file names: "paper" (default) or "released"."""
-    return TaskConfig.released() if name == "released" else TaskConfig.paper()
 
 
 def env_seed(seed: int, segment: int) -> int:
@@ -98,8 +93,6 @@ class Trainer:
         self.replay.load(self.out / REPLAY)
 
     def model_metadata(self) -> dict:
-        from arena import __version__
-
         c = self.config
         return {"algorithm": c.algo, "world": c.world if c.generated else self.world.name, "sensors": c.sensors, "observation": observation_spec(c.observation),
                 "actions": action_spec(self.task), "network": c.network.to_dict(), "task": c.task,
@@ -137,7 +130,7 @@ class Trainer:
                     ret, steps, loss = running.finish(i)
                     if not info["outcome"][i] or p.episodes >= c.episodes:
                         continue  # interrupted by an arena change (generated worlds), or past the budget
-                    outcome = OUTCOMES[int(info["outcome"][i])]
+                    outcome = Outcome.of_code(info["outcome"][i])
                     p.wall_s = wall0 + time.monotonic() - started
                     metrics.write(EpisodeRecord(p.episodes, ret, outcome, steps, epsilon, loss, p.env_steps,
                                                 round(p.wall_s, 2)))
@@ -165,7 +158,7 @@ class Trainer:
 
     def _continue_from_goals(self, env, next_obs: np.ndarray, info: dict) -> None:
         """Copies that reached their goal start the next episode where they stand, with a new goal."""
-        for i in np.flatnonzero(info["outcome"] == Outcome.SUCCESS):
+        for i in np.flatnonzero(info["outcome"] == Outcome.success.code):
             pose = info["pose"][i]
             goal = next(GoalSampler(self.world, start=pose[:2]).stream(self.rng))
             next_obs[i] = env.reset_to(i, pose, goal)

@@ -126,7 +126,7 @@ class Pipeline:
         wide-angle lens the 0.12 m marker is then under 17 px in the far corners at 720p, too small for the
         detector, so such arenas get 1920 x 1080."""
         if resolution is None:
-            from sim.world import load_world
+            from domain.world import load_world
 
             b = load_world(world).bounds
             resolution = "1920x1080" if max(b.xmax - b.xmin, b.ymax - b.ymin) >= 3.9 else "1280x720"

@@ -134,8 +134,8 @@ def _plot_trajectories(pipe: Pipeline, sessions: list[int], out: Path) -> None:
     import numpy as np
 
     from agent.plots import plot_trajectories
-    from sim.task import TaskConfig
-    from sim.world import load_world
+    from domain.task import TaskConfig
+    from domain.world import load_world
 
     for sid in sessions:
         session = pipe.api.get(f"/api/sessions/{sid}")

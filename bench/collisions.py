@@ -6,7 +6,7 @@ goals, starts jittered by +-0.25 m and +-30 deg as ``arena evaluate`` does) in s
 held-out worlds, driven by the shipped models ``ddqn_stage1`` (which crashes in most arenas but stage1) and
 ``ddqn_stage2`` (which mostly arrives), every other trial each, with epsilon-greedy exploration (0.3), so that
 both crashes and arrivals are plentiful. Per step it records the true pose, the commanded twist and the simulator's outcome (collision:
-the centre's clearance under 0.12 m, ``sim.task.judge``, or out of bounds; the episode stops there).
+the centre's clearance under 0.12 m, ``domain.task.judge``, or out of bounds; the episode stops there).
 
 Replay, as the service would receive the trial from a virtual robot and the tracker:
 
@@ -46,15 +46,14 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from evaluation.models import Outcome as TrialOutcome  # noqa: E402
+from domain.task import Outcome, TaskConfig  # noqa: E402
+from domain.world import World, load_world  # noqa: E402
 from evaluation.outcomes import Ending, TrialRules, judge_scan  # noqa: E402
 from evaluation.schemas import Point, Pose, TrialOut  # noqa: E402
 from evaluation.store import now  # noqa: E402
 from evaluation.trial_watch import TrialWatch  # noqa: E402
 from sim.kinematics import Realism  # noqa: E402
 from sim.lidar import LidarModel, scan  # noqa: E402
-from sim.task import Outcome, TaskConfig  # noqa: E402
-from sim.world import World, load_world  # noqa: E402
 from wire import codecs  # noqa: E402
 
 MODELS = "ddqn_stage1,ddqn_stage2"  # copy i drives with model i % 2: one that crashes often, one that mostly arrives
@@ -62,7 +61,6 @@ JITTER = (0.25, math.radians(30))  # m, rad: as `arena evaluate`
 POSE_HZ = 30.0  # the tracker's frame rate
 TAIL_S = 3.0  # s the replay goes on after the simulated trial ended, if the service has not decided yet
 T0 = 1.7e9  # stamp of the goal (a plausible epoch time, as on the wire)
-SIM_OUTCOMES = {int(Outcome.SUCCESS): "success", int(Outcome.COLLISION): "collision", int(Outcome.TIMEOUT): "timeout"}
 REASONS = ["footprint", "stall", "out_of_bounds", "scan_range", "goal_reached", "timeout", "undecided"]
 
 
@@ -89,7 +87,7 @@ class Judged:
 
     @property
     def collision(self) -> bool:
-        return self.ending is not None and self.ending.outcome == TrialOutcome.collision
+        return self.ending is not None and self.ending.outcome == Outcome.collision
 
 
 def default_worlds(held_out: int = 4) -> list[World]:
@@ -141,7 +139,7 @@ def simulate(world: World, trials: int, policy, epsilon: float, seed: int, task:
             commands[i].append((task.linear_speed, float(angular[actions[i]])))
             outcome[i] = info["outcome"][i]
     return [SimTrial(world, (float(goals[i][0]), float(goals[i][1])), np.asarray(poses[i]), np.asarray(commands[i]),
-                     SIM_OUTCOMES[int(outcome[i])]) for i in range(trials)]
+                     Outcome.of_code(outcome[i])) for i in range(trials)]
 
 
 def _record(trial: SimTrial) -> TrialOut:

@@ -1,6 +1,6 @@
 """Live-loop latency: from a received 360-beam LaserScan to the chosen command, single observation.
 
-Times :meth:`agent.live.LivePolicy.decide` (beam selection, the 26-float state via ``sim.task.observe``,
+Times :meth:`agent.live.LivePolicy.decide` (beam selection, the 26-float state via ``domain.task.observe``,
 the Q-network forward pass, argmax) with a shipped model, against the bare forward pass as a baseline;
 median of ``--repeats`` runs of ``--calls`` calls each. Target: < 1 ms.
 
@@ -23,10 +23,10 @@ import torch  # noqa: E402
 from agent.live import LivePolicy, state_vector  # noqa: E402
 from agent.model_file import load_model  # noqa: E402
 from agent.networks import configure_torch_for_cpu  # noqa: E402
-from agent.train import task_config  # noqa: E402
 from bench.report import table, write_section  # noqa: E402
+from domain.task import task_config  # noqa: E402
+from domain.world import load_world  # noqa: E402
 from sim import lidar  # noqa: E402
-from sim.world import load_world  # noqa: E402
 from wire import codecs  # noqa: E402
 
 

@@ -20,9 +20,9 @@ import cv2
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.report import table, write_section  # noqa: E402
-from sim.camera import default_camera  # noqa: E402
+from domain.camera import default_camera  # noqa: E402
+from domain.world import load_world  # noqa: E402
 from sim.render import OverheadRenderer, RenderOptions, RobotView, ShadowBand  # noqa: E402
-from sim.world import load_world  # noqa: E402
 
 TARGET_FPS = 30.0
 RESOLUTIONS = [(1280, 720), (1920, 1080)]

@@ -32,11 +32,12 @@ import yaml  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.report import table, write_section  # noqa: E402
+from domain.scan import OBSERVED_BEAMS  # noqa: E402
+from domain.task import TaskConfig  # noqa: E402
+from domain.world import World, load_world  # noqa: E402
 from sim.kinematics import ROBOT_RADIUS  # noqa: E402
-from sim.lidar import LDS01, OBSERVED_BEAMS, scan  # noqa: E402
-from sim.task import TaskConfig  # noqa: E402
+from sim.lidar import LDS01, scan  # noqa: E402
 from sim.vec_env import BatchedNavEnv  # noqa: E402
-from sim.world import World, load_world  # noqa: E402
 
 TARGET_STEPS = 200_000
 TARGET_RATIO = 50.0

@@ -1,4 +1,4 @@
-"""Tracker speed and accuracy on rendered frames of the reference set-up (tracker/synthetic.py).
+"""Tracker speed and accuracy on rendered frames of the reference set-up (sim/camera_scenes.py).
 
 Single thread (``cv2.setNumThreads(1)``). At 1280 x 720 and 1920 x 1080, every frame of a TurtleBot3
 Burger driven at its limits is handed in turn to OpenCV's default ``ArucoDetector`` on the full frame (the
@@ -32,10 +32,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from bench.report import table, write_section  # noqa: E402
+from sim import camera_scenes  # noqa: E402
 from sim.render import RobotView  # noqa: E402
-from tracker import synthetic  # noqa: E402
 from tracker.accuracy import compare  # noqa: E402
-from tracker.config import RoiSettings  # noqa: E402
+from tracker.config import RoiSettings, TrackerConfig  # noqa: E402
 from tracker.filter import wrap  # noqa: E402
 from tracker.node import TrackerNode  # noqa: E402
 from tracker.pipeline import TrackerPipeline  # noqa: E402
@@ -51,7 +51,7 @@ DT = 1 / 60
 def _pipelines(r) -> dict[str, TrackerPipeline]:
     """Default settings; with a second whitelisted robot that never shows (a full-frame search every 30
     frames looks for it); and full-frame mode."""
-    base = synthetic.tracker_config(r)
+    base = TrackerConfig(**camera_scenes.tracker_fields(r))
     return {"tracking": TrackerPipeline(base),
             "tracking, 1 robot absent": TrackerPipeline(dataclasses.replace(base, whitelist={0: "tb3_1", 1: "tb3_2"})),
             "full frame": TrackerPipeline(dataclasses.replace(base, roi=RoiSettings(tracking=False)))}
@@ -90,7 +90,7 @@ def corner_yaw(floor, detector, gray: np.ndarray, marker_height: float) -> float
 
 
 def speed_and_accuracy(width: int, height: int, frames: int, repeats: int) -> dict:
-    r = synthetic.renderer(width, height)
+    r = camera_scenes.renderer(width, height)
     dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
     baseline = cv2.aruco.ArucoDetector(dictionary, cv2.aruco.DetectorParameters())
     subpix_params = cv2.aruco.DetectorParameters()
@@ -101,10 +101,10 @@ def speed_and_accuracy(width: int, height: int, frames: int, repeats: int) -> di
     per_repeat: dict[str, list[tuple[float, ...]]] = {name: [] for name in names}
     poses, truth = [], []
     for rep in range(repeats):
-        traj = synthetic.burger_trajectory(frames, DT, (0.5, -3.5, 0.8), seed=10 + rep)
+        traj = camera_scenes.burger_trajectory(frames, DT, (0.5, -3.5, 0.8), seed=10 + rep)
         pipes = _pipelines(r)
         clocks = {name: _Clock() for name in names}
-        for f in synthetic.render_frames(r, {0: traj}):
+        for f in camera_scenes.render_frames(r, {0: traj}):
             with clocks["default ArUco"]:
                 baseline.detectMarkers(cv2.cvtColor(f.image, cv2.COLOR_BGR2GRAY))
             if rep == 0:
@@ -128,11 +128,11 @@ def speed_and_accuracy(width: int, height: int, frames: int, repeats: int) -> di
 
 def parallax(width: int, height: int) -> tuple[float, float]:
     """Worst position error (mm) over a grid of static robots, with and without the parallax correction."""
-    r = synthetic.renderer(width, height)
+    r = camera_scenes.renderer(width, height)
     spots = [(x, y) for x in np.linspace(0.25, 3.75, 6) for y in np.linspace(-3.75, -0.25, 6)]
     worst = []
     for height_m in (r.options.marker_height, 0.0):
-        config = synthetic.tracker_config(r, marker_height=height_m)
+        config = TrackerConfig(**camera_scenes.tracker_fields(r, marker_height=height_m))
         errors = []
         for i, (x, y) in enumerate(spots):
             image = r.render([RobotView((x, y, 0.3 * i), 0)], 0.0)[0]
@@ -144,10 +144,10 @@ def parallax(width: int, height: int) -> tuple[float, float]:
 
 def live(width: int, height: int, seconds: float) -> dict:
     """The live node at 60 frames/s on a looping clip of a robot circling at 0.22 m/s, 2.83 rad/s."""
-    r = synthetic.renderer(width, height)
+    r = camera_scenes.renderer(width, height)
     n = 133  # one full circle at 60 frames/s
     w = 2 * math.pi / (n * DT)
-    v = synthetic.BURGER_V
+    v = camera_scenes.BURGER_V
     clip = []
     for i in range(n):
         yaw = w * i * DT
@@ -166,7 +166,7 @@ def live(width: int, height: int, seconds: float) -> dict:
             slot.put((clip[k % n], k * DT, time.perf_counter()))
         slot.close()
 
-    node = TrackerNode(session, ["tb3_1"], TrackerPipeline(synthetic.tracker_config(r)))
+    node = TrackerNode(session, ["tb3_1"], TrackerPipeline(TrackerConfig(**camera_scenes.tracker_fields(r))))
     node.handle(clip[0], 0.0)  # the first frame (full-frame search, first calls) before the clock starts
     node.latencies.clear()
     feeder = threading.Thread(target=camera, daemon=True)
@@ -223,7 +223,7 @@ def main() -> None:
     body = "\n\n".join([
         "### Tracker (`python bench/tracker.py`)",
         f"Rendered stage3 frames (wide-angle k1 = -0.2, 0.12 m DICT_4X4_50 marker 0.20 m up, noise sigma 3, gain "
-        f"0.65-1.35, motion blur {synthetic.EXPOSURE * 1e3:.0f} ms = 5 px at 1080p), a TurtleBot3 Burger at 0.22 m/s "
+        f"0.65-1.35, motion blur {camera_scenes.EXPOSURE * 1e3:.0f} ms = 5 px at 1080p), a TurtleBot3 Burger at 0.22 m/s "
         f"switching turns up to 2.84 rad/s. Single thread; {args.repeats} repeats of {args.frames} frames; "
         f"median over repeats. Load average during the run: {load:.1f}.",
         "Time per frame (ms), BGR frame in -> poses out, wall clock and the thread's CPU time (the code's own cost; "

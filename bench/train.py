@@ -32,9 +32,10 @@ from agent.config import preset_config  # noqa: E402
 from agent.evaluate import run_trials, summarise  # noqa: E402
 from agent.model_file import QModel, action_spec, observation_spec  # noqa: E402
 from agent.networks import configure_torch_for_cpu  # noqa: E402
-from agent.train import Trainer, task_config  # noqa: E402
+from agent.train import Trainer  # noqa: E402
 from bench.report import table, write_section  # noqa: E402
-from sim.world import load_world  # noqa: E402
+from domain.task import task_config  # noqa: E402
+from domain.world import load_world  # noqa: E402
 
 WORLD, TARGET = "stage2", 0.95
 

@@ -15,6 +15,8 @@ Two reductions of a scan to 24 ranges, recorded in each model file (``observatio
 
 Beams are chosen by angle, so any resolution works (360 or 720 beams), with ``angle_min`` 0 or -pi and
 either sign of ``angle_increment`` (the driver's ``chronological_order`` option publishes -1 deg steps).
+The policies are trained on the LDS-01's scan, :data:`SCAN_BEAMS` beams from ``angle_min`` 0, whose
+:data:`OBSERVED_BEAMS` are the observation's (what a model file records as its observation).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ OBS_ANGLES = np.arange(OBS_BEAMS) * (2 * math.pi / OBS_BEAMS)  # rad, counter-cl
 OBS_RANGE_MAX = 3.5  # m: the LDS-01's maximum, what the policy reads for "no return"
 SECTOR = 2 * math.pi / OBS_BEAMS  # rad, the width of one sector (15 deg)
 REDUCTIONS = ("beam", "sector_min")
+SCAN_BEAMS = 360  # beams per turn of the LDS-01 (1 deg apart, counter-clockwise from the heading)
+OBSERVED_BEAMS = np.arange(0, SCAN_BEAMS, SCAN_BEAMS // OBS_BEAMS)  # the observation's beams (OBS_ANGLES) in it
 
 
 def valid_returns(ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:

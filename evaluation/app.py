@@ -20,17 +20,17 @@ from fastapi.responses import JSONResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
 
-from arena import __version__
+from domain import __version__
+from domain.world import WorldError
 from evaluation import dashboard_api, runs_api
 from evaluation.api import results, sessions, trials
 from evaluation.api.deps import READ, errors
 from evaluation.api.strict import install_strict_openapi, reject_unknown_query
 from evaluation.auth import ensure_token
+from evaluation.errors import Conflict, Invalid, NotFound
 from evaluation.runner_protocol import RunnerError, TrialRunner
 from evaluation.settings import Settings
-from evaluation.errors import Conflict, Invalid, NotFound
 from evaluation.store import Store
-from sim.world import WorldError
 from web import routes as dashboard_routes
 from wire.subscriber import MALFORMED
 

@@ -13,7 +13,7 @@ from evaluation.api.deps import READ, StoreDep, TrialId, errors
 from evaluation.api.results import CSVResponse
 from evaluation.schemas import WorldName
 from evaluation.worlds import available_worlds, find_world
-from sim.world import World
+from domain.world import World
 
 router = APIRouter(tags=["dashboard"])
 TRAJECTORY_COLUMNS = ["trial_id", "t", "x", "y", "yaw", "source"]

@@ -18,7 +18,7 @@ from typing import BinaryIO
 
 from mcap.writer import Writer
 
-from arena import __version__
+from domain import __version__
 from evaluation.schemas import Message, SampleOut, SessionOut, TrialOut
 from wire.codecs import POSE_STAMPED, encode_pose_stamped, typestore
 

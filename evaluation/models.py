@@ -10,12 +10,13 @@ audit log: who did what, when.
 
 from __future__ import annotations
 
-import enum
 from datetime import UTC, datetime
 from typing import Any
 
 import sqlalchemy as sa
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+from domain.task import Outcome
 
 NAMING = {
     "ix": "ix_%(column_0_label)s",
@@ -24,14 +25,6 @@ NAMING = {
     "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
     "pk": "pk_%(table_name)s",
 }
-
-
-class Outcome(enum.StrEnum):
-    success = "success"
-    collision = "collision"
-    timeout = "timeout"
-    aborted = "aborted"  # an operator stopped the trial
-    interrupted = "interrupted"  # the service stopped while the trial ran
 
 
 class UTCDateTime(sa.TypeDecorator):
@@ -57,7 +50,8 @@ BigId = sa.BigInteger().with_variant(sa.Integer(), "sqlite")  # SQLite autoincre
 
 
 def outcome_type(name: str) -> sa.Enum:
-    """Outcomes as VARCHAR + CHECK (portable, and a new outcome needs no PostgreSQL enum migration)."""
+    """Outcomes (:class:`domain.task.Outcome`, stored by member name, which is its value) as VARCHAR + CHECK
+    (portable, and a new outcome needs no PostgreSQL enum migration)."""
     return sa.Enum(Outcome, native_enum=False, create_constraint=True, length=16, name=name, validate_strings=True)
 
 

@@ -18,7 +18,7 @@ A trial ends with *success* when the robot centre is within ``goal_radius`` (0.2
   scanners that see closer than ``collision_range``. Zero, negative, non-finite and out-of-limits readings are
   "no return", never an obstacle.
 
-As in the simulator's task rules (``sim.task.judge``), a collision wins over an arrival seen in the same
+As in the simulator's task rules (``domain.task.judge``), a collision wins over an arrival seen in the same
 pose, and a timeout only applies when neither happened.
 """
 
@@ -32,9 +32,9 @@ import numpy as np
 
 from domain.robot import FOOTPRINT_RADIUS, TRACKER_MARGIN, footprint_contact
 from domain.scan import valid_returns
+from domain.task import TaskConfig
+from domain.world import Bounds
 from evaluation.models import Outcome
-from sim.task import TaskConfig
-from sim.world import Bounds
 
 _PAPER = TaskConfig.paper()
 

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from domain.world import World
 from evaluation.runner_protocol import RunnerError
 from evaluation.trial_watch import TrialWatch
-from sim.world import World
 from wire import keys
 
 

@@ -27,6 +27,7 @@ from typing import Any
 
 import zenoh
 
+from domain.world import World
 from evaluation.live import LiveHub, live_router
 from evaluation.models import Outcome
 from evaluation.outcomes import AGENT_GONE, NO_POSE, OPERATOR_ABORT, SERVICE_STOPPED, TRACKING_LOST, Ending
@@ -39,7 +40,6 @@ from evaluation.store import Store
 from evaluation.trial_watch import TrialWatch
 from evaluation.trial_writer import TrialWriter
 from evaluation.worlds import find_world
-from sim.world import World
 from wire import codecs, keys
 from wire.session import ZenohOptions, open_session
 

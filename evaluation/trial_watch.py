@@ -19,8 +19,8 @@ import numpy as np
 
 from evaluation.outcomes import (STALL, Ending, StallWatch, TrialRules, goal_distance, judge_pose, judge_scan,
                                  nearest_return)
+from domain.world import World
 from evaluation.schemas import TrialOut
-from sim.world import World
 
 
 class TrialWatch:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from domain.world import World, WorldError, load_world, shipped_worlds
 from evaluation.schemas import Plan, Point, SessionCreate
-from sim.world import World, WorldError, load_world, shipped_worlds
 
 
 def available_worlds(worlds_dir: Path | None) -> list[str]:

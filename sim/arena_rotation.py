@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from domain.task import TaskConfig
 from sim import procgen
 from sim.kinematics import Realism
 from sim.lidar import LidarModel
-from sim.task import TaskConfig
 from sim.vec_env import BatchedNavEnv, Randomisation
 
 

@@ -86,12 +86,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_robot(args: argparse.Namespace) -> int:
-    from sim.nodes import run_robot
+    from sim.launch import run_robot
 
     return run_robot(args)
 
 
 def _run_camera(args: argparse.Namespace) -> int:
-    from sim.nodes import run_camera
+    from sim.launch import run_camera
 
     return run_camera(args)

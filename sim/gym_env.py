@@ -12,11 +12,11 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from domain.task import OBS_SIZE, TaskConfig
+from domain.world import World
 from sim.kinematics import Realism
 from sim.lidar import LDS01, LidarModel
-from sim.task import OBS_SIZE, TaskConfig
 from sim.vec_env import BatchedNavEnv
-from sim.world import World
 
 
 class TurtleBot3NavEnv(gym.Env):

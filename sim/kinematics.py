@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from domain.geometry import wrap_angle
 from domain.robot import FOOTPRINT_RADIUS as ROBOT_RADIUS  # noqa: F401 (re-exported: the Burger as a disk, m)
 
 WHEEL_SEPARATION = 0.160  # m
@@ -78,11 +79,6 @@ def integrate(poses: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float) -> np.
     out[..., 1] = poses[..., 1] + chord * np.sin(heading)
     out[..., 2] = wrap_angle(poses[..., 2] + turn)
     return out
-
-
-def wrap_angle(angle: np.ndarray) -> np.ndarray:
-    """Angles wrapped to [-pi, pi)."""
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
 class Drive:

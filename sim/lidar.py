@@ -22,6 +22,13 @@ Beam i of the 360 points ``i`` degrees counter-clockwise from the robot's headin
     last one; a turning robot's scan is skewed accordingly (the caller supplies the pose at each beam's time).
 
 Whatever a model publishes, the policy sees it through :func:`domain.scan.observation_ranges`.
+
+Why this lives in the simulator and not in ``domain``: a :class:`LidarModel` is the simulator's account of
+how the scanner errs (noise, dropouts, the mount offset, the sweep, how the driver encodes no return), used
+only to make simulated scans. What the rest of arena needs to know about a scan is either in the scan
+itself (a ``LaserScan`` carries its ``angle_min``, ``angle_increment`` and range limits, which
+:mod:`domain.scan` reads) or is the observation's fixed layout (:data:`domain.scan.SCAN_BEAMS`,
+:data:`domain.scan.OBSERVED_BEAMS`, :data:`domain.scan.OBS_RANGE_MAX`), which the default model matches.
 """
 
 from __future__ import annotations
@@ -33,11 +40,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.special import ndtr
 
-from domain.scan import OBS_BEAMS
+from domain.scan import OBS_RANGE_MAX, SCAN_BEAMS
 
 if TYPE_CHECKING:
-    from sim.geometry import Obstacles
-    from sim.world import World
+    from domain.geometry import Obstacles
+    from domain.world import World
 
 DRIVERS = ("lds01", "rep117")
 _INCIDENCE_STEP = math.radians(0.5)  # rad: the neighbour ray that measures each beam's incidence angle
@@ -47,9 +54,9 @@ _INCIDENCE_STEP = math.radians(0.5)  # rad: the neighbour ray that measures each
 class LidarModel:
     """A planar scanner with evenly spread beams over a full turn; see the module docstring."""
 
-    n_beams: int = 360
+    n_beams: int = SCAN_BEAMS
     range_min: float = 0.12  # m
-    range_max: float = 3.5  # m
+    range_max: float = OBS_RANGE_MAX  # m (3.5)
     noise_sigma: float = 0.01  # m, range noise std (the floor of it when noise_fraction > 0)
     noise_fraction: float = 0.0  # std as a fraction of the range, where that exceeds noise_sigma
     noise_fraction_from: float = 0.5  # m: the fraction applies from this range on
@@ -169,7 +176,6 @@ class LidarModel:
 
 
 LDS01 = LidarModel.ideal()
-OBSERVED_BEAMS = np.arange(0, 360, 360 // OBS_BEAMS)  # the 24 beams of the observation (domain.scan.OBS_ANGLES)
 
 
 def sense(obstacles: "Obstacles", beam_poses: np.ndarray, lidar: LidarModel, beams: np.ndarray | None = None,

@@ -1,4 +1,4 @@
-"""Fiducial marker images (ArUco and AprilTag families of ``cv2.aruco``) and pasting them into images.
+"""Fiducial marker images (ArUco and AprilTag families, :mod:`domain.markers`) and pasting them into images.
 
 A marker texture is the marker's black square (its own one-module black border included) surrounded by a
 white quiet margin, as printed on paper or a plate. Textures are pasted by a homography from the black
@@ -7,25 +7,10 @@ square's corners to where those corners must land, so the corners are exact wher
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import cv2
 import numpy as np
 
-DICTIONARIES = sorted(name for name in dir(cv2.aruco) if name.startswith("DICT_"))
-
-
-@lru_cache(maxsize=None)
-def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
-    """The predefined dictionary called ``name`` (``"DICT_4X4_50"``, ``"DICT_APRILTAG_36h11"``, ...)."""
-    if name not in DICTIONARIES:
-        raise ValueError(f"unknown marker dictionary {name!r} (known: {', '.join(DICTIONARIES)})")
-    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
-
-
-def modules(dictionary: str) -> int:
-    """Cells across the black square: the data bits plus the one-module black border on each side."""
-    return aruco_dictionary(dictionary).markerSize + 2
+from domain.markers import aruco_dictionary, modules
 
 
 def marker_texture(

@@ -10,7 +10,7 @@ k)``, the committed held-out worlds from ``(HELD_OUT, i)`` and the validation ar
 training snapshot) from ``(VALIDATION, i)``, so no two sets can coincide.
 
 ``arena worlds generate --out DIR --count 20`` writes a held-out set; the committed one lies in
-``sim/worlds/held_out/`` (``arena evaluate --worlds held-out`` runs it plus stage1-4).
+``domain/worlds/held_out/`` (``arena evaluate --worlds held-out`` runs it plus stage1-4).
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ import numpy as np
 import yaml
 from scipy import ndimage
 
+from domain.world import WORLDS_DIR, World, load_world, parse_world
 from sim.kinematics import ROBOT_RADIUS
-from sim.world import WORLDS_DIR, World, load_world, parse_world
 
 TRAINING, HELD_OUT, VALIDATION = 1, 2, 3  # first word of each seed sequence
 HELD_OUT_DIR = WORLDS_DIR / "held_out"

@@ -15,10 +15,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from sim.camera import CameraInfo, CameraPose, default_camera, project
-from sim.markers import aruco_dictionary, marker_texture, modules, paste_texture
+from domain.camera import CameraInfo, CameraPose, default_camera, project
+from domain.markers import aruco_dictionary, modules
+from domain.world import World, load_world
+from sim.markers import marker_texture, paste_texture
 from sim.scene import ShadowBand, fill_polygon, render_static
-from sim.world import World, load_world
 
 __all__ = ["FloorMarkerTruth", "FrameTruth", "OverheadRenderer", "RenderOptions", "RobotTruth", "RobotView",
            "ShadowBand"]
@@ -141,7 +142,7 @@ def _motion_kernel(shift: np.ndarray) -> np.ndarray:
 
 class OverheadRenderer:
     """Renders frames of ``world`` as seen by ``cam`` at ``mount`` (defaults: the world's own camera mount
-    and :func:`sim.camera.default_camera` at 1280 x 720). Deterministic for a ``seed``."""
+    and :func:`domain.camera.default_camera` at 1280 x 720). Deterministic for a ``seed``."""
 
     def __init__(self, world: World | str, cam: CameraInfo | None = None, mount: CameraPose | None = None,
                  options: RenderOptions | None = None, seed: int = 0):

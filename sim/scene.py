@@ -4,6 +4,7 @@ The scene is drawn with straight-edged polygons into an ideal, distortion-free p
 planar marker is exactly a homography of its texture and a prism's silhouette is the convex hull of its
 projected corners), then resampled through the lens distortion with ``cv2.remap``. Tall things are drawn
 in 3D, sides first and tops last, so they lean away from the image centre as a real wide-angle view shows.
+:func:`normalized_map` is that resampling's inverse lens map: the ideal coordinates of every image pixel.
 """
 
 from __future__ import annotations
@@ -14,9 +15,12 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from sim.camera import CameraInfo, CameraPose, normalized_map
-from sim.markers import marker_texture, modules, paste_texture
-from sim.world import World
+from scipy.interpolate import RectBivariateSpline
+
+from domain.camera import CameraInfo, CameraPose, undistort_pixels
+from domain.markers import modules
+from domain.world import World
+from sim.markers import marker_texture, paste_texture
 
 FLOOR = (112, 124, 134)  # BGR, a grey-beige lab floor
 WALL_TOP, WALL_SIDE = (212, 216, 220), (150, 156, 162)
@@ -144,6 +148,29 @@ def _draw_obstacles(canvas_img: np.ndarray, canvas: _Canvas, obstacles: list, mo
         tops.append((height, lid, top))
     for _, lid, top in sorted(tops, key=lambda t: t[0]):  # the highest surface is seen last
         fill_polygon(canvas_img, lid, top)
+
+
+def normalized_map(cam: CameraInfo, step: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Ideal normalized coordinates of every pixel (H, W, 2) float32 and a validity mask (H, W) bool.
+
+    Solved exactly on a grid every ``step`` pixels and interpolated with a cubic spline (error well below
+    0.01 px), which is about 16 times faster than solving every pixel."""
+    us = np.r_[np.arange(0, cam.width - 1, step), cam.width - 1].astype(np.float64)
+    vs = np.r_[np.arange(0, cam.height - 1, step), cam.height - 1].astype(np.float64)
+    grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
+    nodes = undistort_pixels(grid, cam).reshape(len(vs), len(us), 2)
+    valid = np.isfinite(nodes[..., 0])
+    if not valid.any():
+        raise ValueError("the camera's distortion model cannot be inverted anywhere in the image")
+    if not valid.all():  # fill the folded region with its nearest valid values so the spline stays tame
+        from scipy.ndimage import distance_transform_edt
+
+        nearest = distance_transform_edt(~valid, return_distances=False, return_indices=True)
+        nodes = nodes[nearest[0], nearest[1]]
+    u_out, v_out = np.arange(cam.width), np.arange(cam.height)
+    channels = [RectBivariateSpline(vs, us, nodes[..., i])(v_out, u_out) for i in range(2)]
+    mask = RectBivariateSpline(vs, us, valid.astype(np.float64), kx=1, ky=1)(v_out, u_out) > 1 - 1e-9
+    return np.stack(channels, axis=-1).astype(np.float32), mask
 
 
 def floor_points(normalized: np.ndarray, mount: CameraPose) -> np.ndarray:

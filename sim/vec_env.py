@@ -12,11 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from domain.scan import REDUCTIONS, observation_ranges, valid_returns
+from domain.scan import OBSERVED_BEAMS, REDUCTIONS, observation_ranges, valid_returns
+from domain.task import TaskConfig, in_bounds, judge, observe
+from domain.world import World, load_world
+from sim.goals import MIN_GOAL_DISTANCE, GoalSampler
 from sim.kinematics import Drive, Realism, integrate
-from sim.lidar import LDS01, OBSERVED_BEAMS, LidarModel, sense, sweep_poses
-from sim.task import MIN_GOAL_DISTANCE, GoalSampler, TaskConfig, in_bounds, judge, observe
-from sim.world import World, load_world
+from sim.lidar import LDS01, LidarModel, sense, sweep_poses
 
 
 @dataclass(frozen=True)
@@ -230,7 +231,7 @@ class BatchedNavEnv:
     def step(self, actions):
         """Advance every copy one control step; copies whose episode ended start their next one.
         ``info``: ``final_obs`` (N, 26) the observations this step produced (before any auto-reset),
-        ``outcome`` (N,) int8 (:class:`sim.task.Outcome`), ``pose`` (N, 3) where the step left each robot."""
+        ``outcome`` (N,) int8 (``RUNNING`` or an :attr:`domain.task.Outcome.code`), ``pose`` (N, 3) where the step left each robot."""
         actions = self._check_actions(actions)
         noise = self._step_noise.next()
         motor = noise[:, self._lidar_width :] if self.realism.motor_noise else None

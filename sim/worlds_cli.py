@@ -14,7 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = wsub.add_parser("generate", help="write procedurally generated arenas as world YAML files",
                         description="Rectangular 3-5 m arenas with 0-8 obstacles, a free path from the spawn to "
                                     "every goal; deterministic for --first/--count. The committed held-out set is "
-                                    "`arena worlds generate --set held-out --count 20 --out sim/worlds/held_out`.")
+                                    "`arena worlds generate --set held-out --count 20 --out domain/worlds/held_out`.")
     g.add_argument("--out", required=True, metavar="DIR", help="folder for the YAML files")
     g.add_argument("--count", type=int, default=20, help="how many (default 20)")
     g.add_argument("--first", type=int, default=0, help="index of the first arena (default 0)")
@@ -25,8 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _list(args: argparse.Namespace) -> int:
+    from domain.world import load_world, shipped_worlds
     from sim.procgen import held_out_paths
-    from sim.world import load_world, shipped_worlds
 
     for name in shipped_worlds():
         print(f"{name:14s} {load_world(name).description}")

@@ -14,8 +14,8 @@ import time
 import numpy as np
 
 from domain.robot import FOOTPRINT_RADIUS
+from domain.world import World
 from sim import lidar
-from sim.world import World
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import decode_json, subscribe

@@ -13,8 +13,8 @@ from agent.evaluate import run_trials, summarise
 from agent.model_file import action_spec, load_model, observation_spec, save_model
 from agent.networks import PAPER_NETWORK, build_q_network
 from arena.cli import main
-from sim.task import TaskConfig
-from sim.world import load_world
+from domain.task import TaskConfig
+from domain.world import load_world
 
 torch.set_num_threads(1)
 

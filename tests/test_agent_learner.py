@@ -12,7 +12,7 @@ from agent.learner import Learner, LearnerConfig, next_state_value, td_target
 from agent.networks import PAPER_NETWORK, RELEASED_NETWORK, NetworkSpec, build_q_network
 from agent.replay import ReplayBuffer
 from agent.train import replay_rows
-from sim.task import TaskConfig
+from domain.task import TaskConfig
 from sim.vec_env import BatchedNavEnv
 
 torch.set_num_threads(1)  # small matrices: extra threads only spin, badly so on a shared 2-core machine

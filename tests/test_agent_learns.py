@@ -9,9 +9,10 @@ from agent.config import GENERATED, preset_config
 from agent.evaluate import run_trials, summarise
 from agent.metrics import read_metrics
 from agent.model_file import load_model
-from agent.train import MODEL, train
-from sim.task import TaskConfig
-from sim.world import load_world
+from agent.run_files import MODEL
+from agent.train import train
+from domain.task import TaskConfig
+from domain.world import load_world
 
 torch.set_num_threads(1)
 TRIALS = 10  # per goal

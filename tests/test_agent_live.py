@@ -12,11 +12,11 @@ from agent.live import LivePolicy, observed_ranges, state_vector
 from agent.model_file import action_spec, load_model, observation_spec, save_model
 from agent.networks import PAPER_NETWORK, build_q_network
 from helpers import shipped_model
+from domain.task import TaskConfig
+from domain.world import load_world
 from sim import kinematics, lidar
 from sim.lidar import LidarModel
-from sim.task import TaskConfig
 from sim.vec_env import BatchedNavEnv
-from sim.world import load_world
 from wire import codecs
 
 torch.set_num_threads(1)

@@ -9,7 +9,7 @@ import torch
 
 from agent.model_file import ModelError, action_spec, check_model, load_model, observation_spec, save_model
 from agent.networks import PAPER_NETWORK, NetworkSpec, build_q_network
-from sim.task import TaskConfig
+from domain.task import TaskConfig
 
 torch.set_num_threads(1)
 

@@ -13,9 +13,9 @@ import torch
 from agent.config import GENERATED
 from agent.evaluate import run_trials, summarise
 from agent.model_file import MODELS_DIR, check_model, load_model, reduction_of, shipped_models
-from agent.train import task_config
+from domain.task import task_config
+from domain.world import load_world
 from sim.procgen import held_out_paths
-from sim.world import load_world
 
 torch.set_num_threads(1)
 

@@ -13,8 +13,9 @@ from agent.config import preset_config
 from agent.metrics import read_metrics
 from agent.model_file import load_model
 from agent.networks import NetworkSpec
-from agent.train import CHECKPOINT, METRICS, MODEL, Trainer, train
-from sim.task import Outcome
+from agent.run_files import CHECKPOINT, METRICS, MODEL
+from agent.train import Trainer, train
+from domain.task import Outcome
 from sim.vec_env import BatchedNavEnv
 
 torch.set_num_threads(1)
@@ -97,7 +98,7 @@ def test_a_robot_that_arrived_drives_on_from_where_it_stands(tmp_path):
     next_obs = env.reset()
     spawn_obs = next_obs.copy()
     arrival = np.array([[0.7, -0.4, 1.0], [0.0, 0.0, 0.0]])
-    info = {"outcome": np.array([Outcome.SUCCESS, Outcome.COLLISION], dtype=np.int8), "pose": arrival}
+    info = {"outcome": np.array([Outcome.success.code, Outcome.collision.code], dtype=np.int8), "pose": arrival}
     trainer._continue_from_goals(env, next_obs, info)
     np.testing.assert_allclose(env.poses[0], arrival[0])
     goal = env.goals[0]

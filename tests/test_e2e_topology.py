@@ -14,7 +14,7 @@ import yaml
 from arena.pipeline import Pipeline, RobotSpec
 from helpers import free_port, shipped_model
 from e2e_helpers import finished_trials, start_next_trial, until
-from sim.world import WORLDS_DIR
+from domain.world import WORLDS_DIR
 
 WORLD = "stage1"
 ROBOTS = (RobotSpec("tb3_1", 0, (0.0, 0.0, 0.0)), RobotSpec("tb3_2", 1, (1.0, 0.0, 0.0)))

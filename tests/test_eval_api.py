@@ -11,13 +11,13 @@ import pytest
 from fastapi import APIRouter
 from fastapi.testclient import TestClient
 
+from domain.world import load_world
 from evaluation.app import app_factory
 from evaluation.auth import TokenFileError
 from evaluation.runner_protocol import RunnerError
 from evaluation.schemas import Pose, Sample, SessionOut, Slot, TrialOut
 from evaluation.settings import Settings
 from evaluation.store import Store
-from sim.world import load_world
 
 TOKEN = "test-token-0123456789abcdef"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}

@@ -9,13 +9,13 @@ import pytest
 
 from eval_scripted_robot import ScriptedRobot
 from domain.robot import FOOTPRINT_RADIUS
+from domain.world import load_world, parse_world
 from evaluation.outcomes import TrialRules, judge_scan
 from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_protocol import RunnerError
 from evaluation.schemas import Plan, Point, SessionCreate, SessionOut, TrialOut
 from evaluation.store import Store
-from sim.world import load_world, parse_world
 from wire.codecs import decode_scan
 from wire.session import open_session
 

@@ -9,12 +9,12 @@ import pytest
 
 from arena.processes import ProcessGroup, arena_argv
 from helpers import REPO
+from domain.world import load_world
 from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_protocol import RunnerError
 from evaluation.schemas import Plan, Point, SessionCreate
 from evaluation.store import Store
-from sim.world import load_world
 from wire.session import open_session
 
 MODEL = "ddqn_stage1"

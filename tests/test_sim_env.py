@@ -11,9 +11,10 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sim
+from domain.task import RUNNING, Outcome, TaskConfig
+from sim.goals import MIN_GOAL_DISTANCE
 from sim.kinematics import Realism
 from sim.lidar import LidarModel, scan
-from sim.task import MIN_GOAL_DISTANCE, Outcome, TaskConfig
 from sim.vec_env import BatchedNavEnv
 
 STRAIGHT, LEFT_FAST = 2, 4  # actions: w = 0 and w = +1.5 rad/s
@@ -46,7 +47,7 @@ def test_goal_reached_gives_reward_and_terminates():
     env.reset_to(0, (0.0, 0.0, 0.0), (0.26, 0.0))  # 0.03 m per step: 0.23 m away after one step
     obs, reward, terminated, truncated, info = env.step(np.array([STRAIGHT]))
     assert reward[0] == 200 and terminated[0] and not truncated[0]
-    assert info["outcome"][0] == Outcome.SUCCESS
+    assert info["outcome"][0] == Outcome.success.code
     np.testing.assert_allclose(info["pose"][0], [0.03, 0.0, 0.0], atol=1e-12)
     assert info["final_obs"][0, 25] == pytest.approx(0.23, abs=1e-6)
     # Auto-reset: the returned obs is the next episode's first, from the spawn.
@@ -66,7 +67,7 @@ def test_collision_distance(task, gap, collides):
     _, reward, terminated, truncated, info = env.step(np.array([STRAIGHT]))
     assert bool(terminated[0]) is collides and not truncated[0]
     assert reward[0] == (-20 if collides else 0)
-    assert info["outcome"][0] == (Outcome.COLLISION if collides else Outcome.RUNNING)
+    assert info["outcome"][0] == (Outcome.collision.code if collides else RUNNING)
 
 
 def test_a_noisy_short_reading_is_a_collision():
@@ -74,7 +75,7 @@ def test_a_noisy_short_reading_is_a_collision():
     env.reset()
     env.reset_to(0, (1.85 - 0.4, 0.0, 0.0), (-1.5, 1.5))  # clear by far, but sigma 1 m reads short
     outcomes = [env.step(np.array([LEFT_FAST]))[4]["outcome"][0] for _ in range(5)]
-    assert Outcome.COLLISION in outcomes
+    assert Outcome.collision.code in outcomes
 
 
 def test_step_500_truncates_not_terminates():
@@ -85,7 +86,7 @@ def test_step_500_truncates_not_terminates():
         _, reward, terminated, truncated, _ = env.step(np.array([LEFT_FAST]))
         assert not terminated[0] and not truncated[0] and reward[0] == 0
     _, reward, terminated, truncated, info = env.step(np.array([LEFT_FAST]))
-    assert truncated[0] and not terminated[0] and reward[0] == 0 and info["outcome"][0] == Outcome.TIMEOUT
+    assert truncated[0] and not terminated[0] and reward[0] == 0 and info["outcome"][0] == Outcome.timeout.code
 
 
 def run(env, actions):
@@ -110,7 +111,7 @@ def test_batched_equals_single_copies_for_the_same_seeds(options):
     for k, value in enumerate(batched):
         np.testing.assert_array_equal(value, np.concatenate([s[k] for s in singles]))
     ended = np.concatenate(batched[6::7])  # outcomes: episodes did end and restart along the way
-    assert (ended == Outcome.COLLISION).any()
+    assert (ended == Outcome.collision.code).any()
 
 
 def test_same_seed_same_run_other_seed_other_goals():

@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from sim.geometry import Obstacles
-from sim.kinematics import Drive, Realism, integrate, wrap_angle
-from sim.lidar import LDS01, OBSERVED_BEAMS, LidarModel, scan
-from sim.world import load_world, parse_world
+from domain.geometry import Obstacles
+from domain.geometry import wrap_angle
+from domain.scan import OBSERVED_BEAMS
+from domain.world import load_world, parse_world
+from sim.kinematics import Drive, Realism, integrate
+from sim.lidar import LDS01, LidarModel, scan
 
 DEG = math.pi / 180
 

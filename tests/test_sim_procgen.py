@@ -8,11 +8,11 @@ from collections import deque
 import numpy as np
 import pytest
 
+from domain.task import TaskConfig
+from domain.world import load_world
 from sim import procgen
 from sim.arena_rotation import RotatingArenas
 from sim.kinematics import ROBOT_RADIUS
-from sim.task import TaskConfig
-from sim.world import load_world
 
 HELD_OUT = procgen.held_out_paths()
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from domain.scan import OBS_RANGE_MAX
+from domain.world import parse_world
 from sim.kinematics import Drive, Realism, integrate
 from sim.lidar import LidarModel, scan, sense
 from sim.vec_env import BatchedNavEnv, Randomisation
-from sim.world import parse_world
 
 REAL = LidarModel.realistic()
 DEG = math.pi / 180

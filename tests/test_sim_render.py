@@ -8,10 +8,10 @@ import cv2
 import numpy as np
 import pytest
 
-from sim.camera import CameraPose, default_camera, project
+from domain.camera import CameraPose, default_camera, project
+from domain.world import load_world
 from sim.render import OverheadRenderer, RenderOptions, RobotView, ShadowBand
 from sim.scene import WALL_SIDE, WALL_TOP
-from sim.world import load_world
 
 WORLD = load_world("stage2")
 # Robots placed clear of the floor markers and the cylinders, each with its own id.
@@ -181,7 +181,7 @@ def test_robot_out_of_view_and_bad_input(plain):
     assert not truth.robots[0].in_view and np.array_equal(frame, plain.background)
     with pytest.raises(ValueError, match="not in DICT_4X4_50"):
         plain.render([RobotView((0.0, 0.0, 0.0), 50)])
-    with pytest.raises(ValueError, match="unknown marker dictionary"):
+    with pytest.raises(ValueError, match="unknown ArUco dictionary"):
         RenderOptions(marker_dictionary="DICT_9X9_1")
     with pytest.raises(ValueError, match="occlusion"):
         RobotView((0.0, 0.0, 0.0), 0, occlusion=(0.5, 0.0, 0.2, 1.0))

@@ -1,4 +1,4 @@
-"""Tracking accuracy on rendered 1920 x 1080 frames of the reference set-up (see tracker/synthetic.py):
+"""Tracking accuracy on rendered 1920 x 1080 frames of the reference set-up (see sim/camera_scenes.py):
 stage3, wide-angle lens (k1 = -0.2), 0.12 m marker 0.20 m up, noise sigma 3, gain drift, motion blur up to
 5 px, a TurtleBot3 Burger driven at its limits (0.22 m/s, 2.84 rad/s)."""
 
@@ -9,10 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from sim.camera import project
+from domain.camera import project
+from sim import camera_scenes
 from sim.render import RobotView
-from tracker import synthetic
 from tracker.accuracy import compare
+from tracker.config import TrackerConfig
 from tracker.filter import COASTING, LOST, TRACKING, wrap
 from tracker.floor import FloorModel, normalised_from_pixel_homography
 from tracker.marker_fit import fit_square
@@ -22,16 +23,21 @@ from tracker.pose_files import TruthRow
 DT = 1 / 60
 
 
+def _config(r, whitelist=None, **overrides) -> TrackerConfig:
+    """The tracker configuration matching the rendered scene (``overrides``: any TrackerConfig field)."""
+    return TrackerConfig(**camera_scenes.tracker_fields(r, whitelist, **overrides))
+
+
 @pytest.fixture(scope="module")
 def renderer():
-    return synthetic.renderer(1920, 1080)
+    return camera_scenes.renderer(1920, 1080)
 
 
 def track(renderer, robots, whitelist, occlusions=None, **config):
     """Run the pipeline over rendered frames; (frame, pose) rows and the truth rows."""
-    pipe = TrackerPipeline(synthetic.tracker_config(renderer, whitelist, **config))
+    pipe = TrackerPipeline(_config(renderer, whitelist, **config))
     poses, truth = [], []
-    for f in synthetic.render_frames(renderer, robots, occlusions):
+    for f in camera_scenes.render_frames(renderer, robots, occlusions):
         poses += [(f.index, p) for p in pipe.process(f.image, f.t)]
         truth += [TruthRow(f.index, f.t, whitelist.get(mid, f"id{mid}"), x, y, yaw, vis)
                   for mid, x, y, yaw, vis in f.truth]
@@ -39,7 +45,7 @@ def track(renderer, robots, whitelist, occlusions=None, **config):
 
 
 def test_moving_robot_meets_the_accuracy_targets(renderer):
-    traj = synthetic.burger_trajectory(240, DT, (0.6, -3.4, 0.5), seed=3)
+    traj = camera_scenes.burger_trajectory(240, DT, (0.6, -3.4, 0.5), seed=3)
     pipe, poses, truth = track(renderer, {0: traj}, {0: "tb3_1"})
     report = compare(poses, truth)
     assert report.visible == 240
@@ -71,7 +77,7 @@ def test_square_fit_recovers_centre_yaw_and_size_from_noisy_edges_with_outliers(
 
 
 def test_floor_model_recovers_the_camera_from_the_homography_and_projects_like_opencv(renderer):
-    config = synthetic.tracker_config(renderer)
+    config = _config(renderer)
     floor = FloorModel(config.K, config.D, config.floor_homography)
     assert np.abs(floor.center - renderer.mount.position).max() < 0.003  # metres
     rng = np.random.default_rng(0)
@@ -89,14 +95,14 @@ def test_floor_model_recovers_the_camera_from_the_homography_and_projects_like_o
 
 def test_parallax_correction_matters_at_the_arena_corners(renderer):
     spots = [(0.3, -0.3), (3.7, -0.3), (3.7, -3.7), (0.3, -3.7), (2.0, -2.7)]
-    robots = {0: synthetic.Trajectory(np.arange(len(spots)) * 1.0, np.array([(x, y, 0.7) for x, y in spots]),
+    robots = {0: camera_scenes.Trajectory(np.arange(len(spots)) * 1.0, np.array([(x, y, 0.7) for x, y in spots]),
                                       np.zeros((len(spots), 2)))}
-    frames = list(synthetic.render_frames(renderer, robots, vary_gain=False))
+    frames = list(camera_scenes.render_frames(renderer, robots, vary_gain=False))
 
     def errors(height: float) -> np.ndarray:
         out = []
         for f in frames:  # a fresh pipeline per frame: each spot is found by the full-frame search
-            pose = TrackerPipeline(synthetic.tracker_config(renderer, marker_height=height)).process(f.image, f.t)[0]
+            pose = TrackerPipeline(_config(renderer, marker_height=height)).process(f.image, f.t)[0]
             assert pose.state == TRACKING
             out.append(math.hypot(pose.x - f.truth[0][1], pose.y - f.truth[0][2]))
         return np.array(out)
@@ -107,21 +113,21 @@ def test_parallax_correction_matters_at_the_arena_corners(renderer):
 
 
 def test_a_marker_off_the_robot_centre_still_gives_the_robot_centre():
-    r = synthetic.renderer(1280, 720, marker_offset=(-0.04, 0.02))  # behind the centre and to the left
+    r = camera_scenes.renderer(1280, 720, marker_offset=(-0.04, 0.02))  # behind the centre and to the left
     for yaw in (0.0, 1.0, 2.5, -2.0):
         image = r.render([RobotView((1.5, -2.5, yaw), 0)], 0.0)[0]
-        pose = TrackerPipeline(synthetic.tracker_config(r)).process(image, 0.0)[0]
+        pose = TrackerPipeline(_config(r)).process(image, 0.0)[0]
         assert math.hypot(pose.x - 1.5, pose.y + 2.5) < 0.003 and abs(wrap(pose.yaw - yaw)) < math.radians(1)
-        ignored = TrackerPipeline(synthetic.tracker_config(r, marker_offset=(0.0, 0.0))).process(image, 0.0)[0]
+        ignored = TrackerPipeline(_config(r, marker_offset=(0.0, 0.0))).process(image, 0.0)[0]
         assert math.hypot(ignored.x - 1.5, ignored.y + 2.5) == pytest.approx(math.hypot(0.04, 0.02), abs=0.003)
 
 
 def test_several_robots_side_by_side_and_unknown_ids_never_confuse_identities(renderer):
     n = 120
-    a = synthetic.burger_trajectory(n, DT, (1.2, -1.5, 0.3), seed=1)
+    a = camera_scenes.burger_trajectory(n, DT, (1.2, -1.5, 0.3), seed=1)
     # tb3_2 drives alongside tb3_1, 0.22 m to its side: each marker lies inside the other's search window.
-    b = synthetic.Trajectory(a.t, a.poses + [0.0, -0.22, 0.0], a.velocity)
-    stranger = synthetic.burger_trajectory(n, DT, (3.0, -3.0, 1.0), seed=4)
+    b = camera_scenes.Trajectory(a.t, a.poses + [0.0, -0.22, 0.0], a.velocity)
+    stranger = camera_scenes.burger_trajectory(n, DT, (3.0, -3.0, 1.0), seed=4)
     whitelist = {0: "tb3_1", 1: "tb3_2"}
     pipe, poses, truth = track(renderer, {0: a, 1: b, 7: stranger}, whitelist)
     assert {p.namespace for _, p in poses} == {"tb3_1", "tb3_2"}, "an unknown id must never yield a pose"
@@ -132,8 +138,8 @@ def test_several_robots_side_by_side_and_unknown_ids_never_confuse_identities(re
 
 
 def test_a_second_marker_with_the_same_id_cannot_teleport_the_pose(renderer):
-    real = synthetic.burger_trajectory(60, DT, (1.0, -2.0, 0.0), seed=6)
-    pipe = TrackerPipeline(synthetic.tracker_config(renderer))
+    real = camera_scenes.burger_trajectory(60, DT, (1.0, -2.0, 0.0), seed=6)
+    pipe = TrackerPipeline(_config(renderer))
     coasting = []
     for i in range(60):
         hidden = (-0.2, -0.2, 1.2, 1.2) if i >= 30 else None
@@ -148,7 +154,7 @@ def test_a_second_marker_with_the_same_id_cannot_teleport_the_pose(renderer):
 
 
 def test_another_marker_where_a_hidden_robot_is_predicted_is_not_taken_for_it(renderer):
-    pipe = TrackerPipeline(synthetic.tracker_config(renderer))
+    pipe = TrackerPipeline(_config(renderer))
     states = []
     for i in range(40):
         views = [RobotView((2.0, -1.0, 0.5), 0, occlusion=(-0.2, -0.2, 1.2, 1.2) if i >= 20 else None)]
@@ -161,7 +167,7 @@ def test_another_marker_where_a_hidden_robot_is_predicted_is_not_taken_for_it(re
 
 def test_occlusion_coasts_then_loses_within_the_timeout_and_reacquires_at_once(renderer):
     n = 110
-    traj = synthetic.burger_trajectory(n, DT, (2.6, -0.8, -0.3), seed=5)
+    traj = camera_scenes.burger_trajectory(n, DT, (2.6, -0.8, -0.3), seed=5)
     short, long_ = range(30, 40), range(60, 90)  # 10 frames (0.17 s), 30 frames (0.5 s)
     hide = (-0.2, -0.2, 1.2, 1.2)  # the whole marker and some plate
     occlusions = {i: {0: hide} for i in [*short, *long_]}

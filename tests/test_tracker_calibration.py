@@ -13,9 +13,9 @@ import pytest
 import yaml
 
 from arena.cli import main
-from sim.camera import CameraInfo, project
+from domain.camera import CameraInfo, project
+from domain.world import load_world, parse_world
 from sim.render import OverheadRenderer, RenderOptions
-from sim.world import load_world, parse_world
 from tracker.calibration import CalibrationError, FloorCalibration, calibrate_floor, load_floor
 from tracker.charuco import CharucoBoardSpec, calibrate_camera, find_board, write_camera_info
 

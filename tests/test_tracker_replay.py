@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from arena.cli import main
-from tracker import synthetic
+from sim import camera_scenes
 from tracker.config import parse_whitelist
 from tracker.node import TrackerNode
 from tracker.options import add_model_args, load_config
@@ -35,12 +35,12 @@ ROBOTS = ["--robot", "0=tb3_1", "--robot", "1=tb3_2"]  # tb3_2 is never in view
 def recording(tmp_path_factory):
     """A folder of 1280 x 720 rendered frames (JPEG, as a camera stream delivers them), their ground truth
     and the camera model."""
-    r = synthetic.renderer(1280, 720)
+    r = camera_scenes.renderer(1280, 720)
     root = tmp_path_factory.mktemp("recording")
     (root / "frames").mkdir()
-    traj = synthetic.burger_trajectory(FRAMES, 1 / FPS, (3.3, -3.2, 2.0), seed=7)
+    traj = camera_scenes.burger_trajectory(FRAMES, 1 / FPS, (3.3, -3.2, 2.0), seed=7)
     with TruthWriter(root / "truth.csv") as truth:
-        for f in synthetic.render_frames(r, {0: traj}):
+        for f in camera_scenes.render_frames(r, {0: traj}):
             cv2.imwrite(str(root / "frames" / f"frame{f.index}.jpg"), f.image, [cv2.IMWRITE_JPEG_QUALITY, 90])
             for _, x, y, yaw, visible in f.truth:
                 truth.write(f.index, f.t, "tb3_1", x, y, yaw, visible)
@@ -75,7 +75,7 @@ def test_arena_track_writes_poses_report_and_annotated_video(recording, tmp_path
 
 
 def test_arena_track_refuses_a_camera_model_of_another_size(recording, tmp_path, capsys):
-    from sim.camera import CameraInfo
+    from domain.camera import CameraInfo
 
     cam = CameraInfo.load(recording / "camera.yaml")
     CameraInfo(640, 480, cam.K, cam.D).save(tmp_path / "small.yaml")

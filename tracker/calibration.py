@@ -1,7 +1,7 @@
 """Floor calibration: the homography from the world file's floor reference markers seen by a calibrated
 camera (the camera's own calibration, from a ChArUco board, is :mod:`tracker.charuco`).
 
-Every corner of every floor marker (``world.markers``, corner order of :meth:`sim.world.Marker.corners`) is
+Every corner of every floor marker (``world.markers``, corner order of :meth:`domain.world.Marker.corners`) is
 detected, refined from the marker's edge lines in undistorted pixels (:mod:`tracker.marker_edges`), taken
 as the median over the frames, and paired with its floor position. The camera being calibrated, what is
 fitted is its pose over the floor (6 degrees of freedom, see :func:`_rigid_homography`); the homography
@@ -27,10 +27,10 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from sim.camera import CameraInfo, CameraInfoError, undistort_pixels
-from sim.markers import modules
-from sim.world import World
-from sim.yaml_file import read_yaml
+from domain.camera import CameraInfo, CameraInfoError, undistort_pixels
+from domain.markers import modules
+from domain.world import World
+from domain.yaml_file import read_yaml
 from tracker.detector import to_gray
 from tracker.marker_edges import refined_corners
 from tracker.photo_detector import detect_markers

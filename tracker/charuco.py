@@ -22,8 +22,8 @@ import cv2
 import numpy as np
 import yaml
 
-from sim.camera import CameraInfo
-from sim.markers import aruco_dictionary
+from domain.camera import CameraInfo
+from domain.markers import aruco_dictionary
 from tracker.calibration import CalibrationError
 from tracker.detector import to_gray
 

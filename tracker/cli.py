@@ -108,8 +108,8 @@ def _calibrate_camera(args: argparse.Namespace) -> int:
 
 
 def _calibrate_arena(args: argparse.Namespace) -> int:
-    from sim.camera import CameraInfo
-    from sim.world import load_world
+    from domain.camera import CameraInfo
+    from domain.world import load_world
     from tracker.calibration import calibrate_floor
     from tracker.sources import open_source
     from wire.options import zenoh_options

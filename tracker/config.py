@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tracker.detector import aruco_dictionary
+from domain.markers import aruco_dictionary
 from tracker.filter import FilterSettings
 from wire.keys import check_namespace
 

@@ -14,6 +14,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from domain.markers import aruco_dictionary
+
 Roi = tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive), pixels
 
 
@@ -30,14 +32,6 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     if image.ndim == 3 and image.shape[2] in (3, 4):
         return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
     raise ValueError(f"expected a BGR or grey image, got an array of shape {image.shape}")
-
-
-def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
-    value = getattr(cv2.aruco, name, None)
-    if not name.startswith("DICT_") or not isinstance(value, int):
-        known = ", ".join(n for n in dir(cv2.aruco) if n.startswith("DICT_"))
-        raise ValueError(f"unknown ArUco dictionary {name!r} (expected one of {known})")
-    return cv2.aruco.getPredefinedDictionary(value)
 
 
 def marker_cells(dictionary: cv2.aruco.Dictionary, border_bits: int = 1) -> int:

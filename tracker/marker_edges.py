@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from sim.camera import CameraInfo, undistort_pixels
+from domain.camera import CameraInfo, undistort_pixels
 
 
 def edge_points(gray: np.ndarray, quad: np.ndarray, cells: int) -> list[np.ndarray]:

@@ -16,8 +16,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from domain.markers import aruco_dictionary
 from tracker.config import TrackerConfig
-from tracker.detector import aruco_dictionary, marker_cells, sample_edges, to_gray
+from tracker.detector import marker_cells, sample_edges, to_gray
 from tracker.floor import FloorModel
 from tracker.marker_fit import MarkerFit, fit_square
 

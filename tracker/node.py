@@ -105,7 +105,7 @@ def add_run_command(subparsers) -> argparse.ArgumentParser:
 
 
 def run_node(args: argparse.Namespace) -> int:
-    from sim.camera import CameraInfo
+    from domain.camera import CameraInfo
     from tracker.calibration import CalibrationError
     from tracker.config import parse_whitelist
     from tracker.options import load_config

@@ -38,8 +38,8 @@ def _pair(text: str, flag: str) -> tuple[float, float]:
 def load_config(args: argparse.Namespace, first_image: np.ndarray | None = None) -> TrackerConfig:
     """The pipeline configuration the scene options describe (``first_image`` calibrates the floor when no
     ``--floor`` file is given)."""
-    from sim.camera import CameraInfo
-    from sim.world import load_world
+    from domain.camera import CameraInfo
+    from domain.world import load_world
 
     world = load_world(args.world)
     cam = CameraInfo.load(args.camera)

@@ -26,7 +26,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from sim.markers import aruco_dictionary
+from domain.markers import aruco_dictionary
 from tracker.detector import to_gray
 
 UPSCALE = 1.5  # second pass, for markers too small to decode at the native resolution

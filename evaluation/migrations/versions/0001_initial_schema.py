@@ -13,6 +13,9 @@ down_revision = None
 branch_labels = None
 depends_on = None
 
+# The outcomes as they were when this revision was written. A migration is frozen history: it spells them
+# out instead of importing domain.task.Outcome, so a later change to the vocabulary cannot rewrite what this
+# revision creates (such a change needs a new revision that alters the CHECK constraints).
 OUTCOMES = ("success", "collision", "timeout", "aborted", "interrupted")
 BIG_ID = sa.BigInteger().with_variant(sa.Integer(), "sqlite")
 UTC_TIME = sa.DateTime(timezone=True)

@@ -1,35 +1,65 @@
-"""Task rules: what the agent observes, where goals come from, when an episode ends and what it earns.
+"""Task rules: what the agent observes, when an episode ends, what it earns, and how it ended.
 
 Presets: :meth:`TaskConfig.paper` (the paper's numbers) and :meth:`TaskConfig.released` (the released
-code's 0.35 m goal radius and 0.18 m collision distance). Rewards are sparse: ``reward_goal`` on arrival,
-``reward_collision`` on a collision, 0 otherwise. Reaching ``max_steps`` truncates an episode; it is not a
-termination.
+code's 0.35 m goal radius and 0.18 m collision distance); :func:`task_config` picks one by the name a run
+or a model file records. Rewards are sparse: ``reward_goal`` on arrival, ``reward_collision`` on a
+collision, 0 otherwise. Reaching ``max_steps`` truncates an episode; it is not a termination.
+
+:class:`Outcome` is the one vocabulary of how an episode or a trial ended, shared by the simulator, the
+training metrics (``episodes.csv``), the evaluation service's database and its statistics. Batched steps
+report it per robot as an int8 code (:attr:`Outcome.code`, :data:`RUNNING` while the episode goes on).
+
+Where training goals come from is the simulator's business (``sim.goals``); real trials aim at the world's
+``evaluation_goals``.
 """
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
-from enum import IntEnum
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sim.kinematics import wrap_angle
+from domain.geometry import wrap_angle
 
 if TYPE_CHECKING:
-    from sim.world import World
+    from domain.world import World
 
-MIN_GOAL_DISTANCE = 0.5  # m: training goals closer than this to the start are redrawn
 OBS_SIZE = 26  # 24 ranges, heading, distance
+RUNNING = 0  # the step code of a robot whose episode goes on
 
 
-class Outcome(IntEnum):
-    """How a step left its episode (``info["outcome"]``)."""
+class Outcome(enum.StrEnum):
+    """How an episode or a trial ended. The simulator's episodes end in the first three; ``aborted`` and
+    ``interrupted`` happen only to real trials (an operator stopped it; the service stopped, the tracker
+    lost the robot or the agent went away while it ran)."""
 
-    RUNNING = 0
-    SUCCESS = 1
-    COLLISION = 2
-    TIMEOUT = 3
+    success = "success"
+    collision = "collision"
+    timeout = "timeout"
+    aborted = "aborted"
+    interrupted = "interrupted"
+
+    @property
+    def code(self) -> int:
+        """The int8 code a batched step reports for an episode that ended so (``info["outcome"]``)."""
+        try:
+            return _CODES[self]
+        except KeyError:
+            raise ValueError(f"a simulated episode never ends {self.value!r}") from None
+
+    @classmethod
+    def of_code(cls, code: int) -> "Outcome":
+        """The outcome a step code stands for (not :data:`RUNNING`)."""
+        try:
+            return _OF_CODE[int(code)]
+        except KeyError:
+            raise ValueError(f"step code {code} is not an ended episode's outcome") from None
+
+
+_CODES = {Outcome.success: 1, Outcome.collision: 2, Outcome.timeout: 3}
+_OF_CODE = {code: outcome for outcome, code in _CODES.items()}
 
 
 @dataclass(frozen=True)
@@ -66,6 +96,11 @@ class TaskConfig:
         return len(self.actions)
 
 
+def task_config(name: str) -> TaskConfig:
+    """The task rules a run or a model file names: "paper" (default) or "released"."""
+    return TaskConfig.released() if name == "released" else TaskConfig.paper()
+
+
 def observe(ranges: np.ndarray, poses: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """Observations (N, 26) float32 ``[r_0 .. r_23, heading, distance]`` from ranges (N, 24), poses
     (N, 3) and goals (N, 2); heading = goal bearing minus yaw wrapped to [-pi, pi)."""
@@ -91,8 +126,8 @@ def judge(task: TaskConfig, clearance: np.ndarray, obs: np.ndarray, inside: np.n
     """``(outcome (N,) int8, reward (N,) float32, terminated (N,), truncated (N,))`` of a step, from the
     clearance after it, the observation it produced, whether the robot is still inside the bounds, the
     episode step count and ``nearest``, the smallest real return among the observed beams (default: the
-    observation's smallest range). A collision wins over an arrival on the same step; an arrival on the
-    last step is a success, not a timeout."""
+    observation's smallest range). ``outcome`` is :data:`RUNNING` or an :attr:`Outcome.code`. A collision
+    wins over an arrival on the same step; an arrival on the last step is a success, not a timeout."""
     nearest = obs[:, :-2].min(axis=1) if nearest is None else nearest
     collision = np.minimum(clearance, nearest) < task.collision_distance
     collision |= ~inside
@@ -101,50 +136,11 @@ def judge(task: TaskConfig, clearance: np.ndarray, obs: np.ndarray, inside: np.n
     terminated = success | collision
     truncated = steps >= task.max_steps
     truncated &= ~terminated
-    outcome = success.view(np.int8) + np.int8(_COLLISION) * collision.view(np.int8)
+    outcome = success.view(np.int8) + np.int8(_COLLISION) * collision.view(np.int8)  # success's code is 1
     outcome += np.int8(_TIMEOUT) * truncated.view(np.int8)
     reward = np.where(collision, np.float32(task.reward_collision), np.float32(0))
     reward[success] = task.reward_goal
     return outcome, reward, terminated, truncated
 
 
-_COLLISION, _TIMEOUT = int(Outcome.COLLISION), int(Outcome.TIMEOUT)
-
-
-class GoalSampler:
-    """Training goals: uniform in the world's ``training_goals`` rectangle, inside the bounds, at least
-    the region's ``clearance`` from every obstacle and :data:`MIN_GOAL_DISTANCE` from the start (training
-    episodes all start at the spawn). Candidates are drawn and checked in batches."""
-
-    BATCH = 64
-    MAX_EMPTY_BATCHES = 50
-
-    def __init__(self, world: "World", start=None, min_start_distance: float = MIN_GOAL_DISTANCE):
-        self.world = world
-        region = world.training_goals
-        self.low = np.array([region.xmin, region.ymin])
-        self.high = np.array([region.xmax, region.ymax])
-        self.clearance = region.clearance
-        self.start = np.array([world.spawn.x, world.spawn.y] if start is None else start, dtype=float)[:2]
-        self.min_start_distance = min_start_distance
-
-    def draw(self, rng: np.random.Generator) -> np.ndarray:
-        """The acceptable goals (M, 2), M >= 0, among one batch of candidates drawn from ``rng``."""
-        goals = rng.uniform(self.low, self.high, size=(self.BATCH, 2))
-        ok = in_bounds(self.world, goals)
-        ok &= np.hypot(goals[:, 0] - self.start[0], goals[:, 1] - self.start[1]) >= self.min_start_distance
-        ok &= self.world.obstacles.clearance(goals) >= self.clearance
-        return goals[ok]
-
-    def stream(self, rng: np.random.Generator):
-        """Endless goals drawn from ``rng`` (a generator: ``next(stream)``)."""
-        empty = 0
-        while True:
-            goals = self.draw(rng)
-            empty = 0 if len(goals) else empty + 1
-            if empty == self.MAX_EMPTY_BATCHES:
-                raise ValueError(
-                    f"{self.world.source or self.world.name}: no training goal found with clearance "
-                    f"{self.clearance} m and {self.min_start_distance} m from the start; check training_goals"
-                )
-            yield from goals
+_COLLISION, _TIMEOUT = Outcome.collision.code, Outcome.timeout.code

@@ -5,6 +5,10 @@ centres at integer coordinates. ``CameraInfo.load`` / ``save`` read and write th
 ``camera_calibration_parsers``, so a calibration made with ROS tools drops straight in. The camera frame is
 OpenCV's (z forward, x right, y down in the image); :meth:`CameraPose.looking_down` mounts it so that world
 x appears to the right and world y up in the image.
+
+This is the camera model every part shares: the tracker calibrates and undistorts with it, the simulator
+renders through it (the renderer's per-pixel inverse lens map, ``sim.scene.normalized_map``, is the
+simulator's own).
 """
 
 from __future__ import annotations
@@ -19,10 +23,9 @@ import cv2
 import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
-from scipy.interpolate import RectBivariateSpline
 
-from sim.world import World
-from sim.yaml_file import read_yaml
+from domain.world import World
+from domain.yaml_file import read_yaml
 
 
 class CameraInfoError(ValueError):
@@ -211,29 +214,6 @@ def undistort_pixels(pixels, cam: CameraInfo, iterations: int = 30) -> np.ndarra
     out = np.column_stack([x, y])
     out[~ok] = np.nan
     return out
-
-
-def normalized_map(cam: CameraInfo, step: int = 4) -> tuple[np.ndarray, np.ndarray]:
-    """Ideal normalized coordinates of every pixel (H, W, 2) float32 and a validity mask (H, W) bool.
-
-    Solved exactly on a grid every ``step`` pixels and interpolated with a cubic spline (error well below
-    0.01 px), which is about 16 times faster than solving every pixel."""
-    us = np.r_[np.arange(0, cam.width - 1, step), cam.width - 1].astype(np.float64)
-    vs = np.r_[np.arange(0, cam.height - 1, step), cam.height - 1].astype(np.float64)
-    grid = np.stack(np.meshgrid(us, vs), axis=-1).reshape(-1, 2)
-    nodes = undistort_pixels(grid, cam).reshape(len(vs), len(us), 2)
-    valid = np.isfinite(nodes[..., 0])
-    if not valid.any():
-        raise ValueError("the camera's distortion model cannot be inverted anywhere in the image")
-    if not valid.all():  # fill the folded region with its nearest valid values so the spline stays tame
-        from scipy.ndimage import distance_transform_edt
-
-        nearest = distance_transform_edt(~valid, return_distances=False, return_indices=True)
-        nodes = nodes[nearest[0], nearest[1]]
-    u_out, v_out = np.arange(cam.width), np.arange(cam.height)
-    channels = [RectBivariateSpline(vs, us, nodes[..., i])(v_out, u_out) for i in range(2)]
-    mask = RectBivariateSpline(vs, us, valid.astype(np.float64), kx=1, ky=1)(v_out, u_out) > 1 - 1e-9
-    return np.stack(channels, axis=-1).astype(np.float32), mask
 
 
 def default_camera(

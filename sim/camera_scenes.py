@@ -1,4 +1,4 @@
-"""Rendered scenes with exact ground truth, for the tracker's tests, benchmarks and demos.
+"""Rendered overhead-camera scenes with exact ground truth, for the tracker's tests and benchmarks.
 
 The reference set-up is the one the accuracy targets are stated for: the stage3 world (4 x 4 m) seen by
 the default wide-angle camera (k1 = -0.2) 2.8 m above its centre, a 0.12 m DICT_4X4_50 marker 0.20 m above
@@ -6,7 +6,9 @@ the floor, sensor noise sigma 3, and TurtleBot3 Burger motion (up to 0.22 m/s an
 command switching every 0.2 s as the DQN agent does).
 
 The floor homography here is fitted to the *true* corners of the world's floor markers, i.e. what a
-perfect arena calibration measures, so scores are the tracker's own.
+perfect arena calibration measures, so scores are the tracker's own. :func:`tracker_fields` hands a scene's
+camera, floor and marker set-up over as the keyword arguments of ``tracker.config.TrackerConfig`` (plain
+values: the simulator does not import the tracker).
 """
 
 from __future__ import annotations
@@ -19,11 +21,10 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from sim.camera import CameraPose, default_camera, undistort_pixels
+from domain.camera import CameraPose, default_camera, undistort_pixels
+from domain.geometry import wrap_angle
+from domain.world import load_world
 from sim.render import OverheadRenderer, RenderOptions, RobotView
-from sim.world import load_world
-from tracker.config import TrackerConfig
-from tracker.filter import wrap
 
 BURGER_V, BURGER_W = 0.22, 2.84  # TurtleBot3 Burger limits
 EXPOSURE = 0.083  # s: motion blur of 5 px at full speed on a 1920 x 1080 frame (3.3 px at 1280 x 720)
@@ -49,12 +50,14 @@ def floor_homography(r: OverheadRenderer) -> np.ndarray:
     return H / H[2, 2]
 
 
-def tracker_config(r: OverheadRenderer, whitelist: dict[int, str] | None = None, **overrides) -> TrackerConfig:
-    """The pipeline configuration matching the renderer (``overrides``: any TrackerConfig field)."""
+def tracker_fields(r: OverheadRenderer, whitelist: dict[int, str] | None = None, **overrides) -> dict:
+    """The tracker configuration matching the renderer, as ``TrackerConfig(**tracker_fields(r))`` takes it
+    (``overrides``: any other TrackerConfig field)."""
     b, o = r.world.bounds, r.options
-    fields = dict(whitelist=whitelist or {0: "tb3_1"}, dictionary=o.marker_dictionary, marker_size=o.marker_size,
-                  marker_height=o.marker_height, marker_offset=o.marker_offset, bounds=(b.xmin, b.xmax, b.ymin, b.ymax))
-    return TrackerConfig(r.camera.K, r.camera.D, floor_homography(r), **{**fields, **overrides})
+    fields = dict(K=r.camera.K, D=r.camera.D, floor_homography=floor_homography(r), whitelist=whitelist or {0: "tb3_1"},
+                  dictionary=o.marker_dictionary, marker_size=o.marker_size, marker_height=o.marker_height,
+                  marker_offset=o.marker_offset, bounds=(b.xmin, b.xmax, b.ymin, b.ymax))
+    return {**fields, **overrides}
 
 
 @dataclass(frozen=True)
@@ -90,7 +93,7 @@ def burger_trajectory(n: int, dt: float, start: tuple[float, float, float], seed
         else:
             x += BURGER_V / w * (math.sin(yaw + w * dt) - math.sin(yaw))
             y -= BURGER_V / w * (math.cos(yaw + w * dt) - math.cos(yaw))
-        yaw = wrap(yaw + w * dt)
+        yaw = float(wrap_angle(yaw + w * dt))
     return Trajectory(np.arange(n) * dt, np.array(poses), np.array(vel))
 
 

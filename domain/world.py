@@ -7,6 +7,8 @@ floor reference markers the overhead tracker uses to map image pixels onto the f
 ``load_world("stage2")`` loads a shipped world; ``load_world("path/to/arena.yaml")`` loads a user's file.
 A malformed file raises :class:`WorldError` naming the file, the field and what was expected; so does a
 spawn or evaluation goal outside the bounds or nearer than ``training_goals.clearance`` to an obstacle.
+The shipped worlds are ``domain/worlds/*.yaml`` (:data:`WORLDS_DIR`: stage1-4) and the generated held-out
+set ``domain/worlds/held_out/*.yaml`` (written by ``sim.procgen``).
 """
 
 from __future__ import annotations
@@ -14,15 +16,13 @@ from __future__ import annotations
 import math
 from functools import cached_property
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from sim.yaml_file import read_yaml
-
-if TYPE_CHECKING:
-    from sim.geometry import Obstacles
+from domain.geometry import Obstacles
+from domain.yaml_file import read_yaml
 
 WORLDS_DIR = Path(__file__).with_name("worlds")
 
@@ -168,10 +168,8 @@ class World(_Strict):
         return _read_only(np.asarray(rows, dtype=np.float64).reshape(-1, 3))
 
     @cached_property
-    def obstacles(self) -> "Obstacles":
+    def obstacles(self) -> Obstacles:
         """The obstacles as batched-geometry arrays, built once per world."""
-        from sim.geometry import Obstacles
-
         return Obstacles.of(self)
 
     @property

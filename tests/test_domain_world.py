@@ -9,7 +9,7 @@ import pytest
 import yaml
 from scipy import ndimage
 
-from sim.world import WORLDS_DIR, WorldError, load_world, shipped_worlds
+from domain.world import WORLDS_DIR, WorldError, load_world, shipped_worlds
 
 SHIPPED = ["stage1", "stage2", "stage3", "stage4"]
 

@@ -10,6 +10,8 @@ boundary point both lie on an edge facing the point. An edge whose outward side 
 (the arena interior) therefore never matters for points inside that region; those edges (the back and
 ends of the outer walls) are dropped once, and points outside the region fall back to every edge.
 An origin inside an obstacle sees range 0 on every beam: its beams are blocked at the emitter.
+
+:func:`wrap_angle` is the one angle convention of poses and headings: radians in [-pi, pi).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from sim.world import World
+    from domain.world import World
 
 _F32 = np.float32
 
@@ -208,3 +210,8 @@ def _rotated(x: np.ndarray, y: np.ndarray, cos_yaw: np.ndarray, sin_yaw: np.ndar
 def clearance(world: "World", points: np.ndarray) -> np.ndarray:
     """Signed distance (N,) from points (N, 2) to the world's nearest obstacle, negative inside one."""
     return world.obstacles.clearance(points)
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Angles wrapped to [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import yaml
 
-from sim.camera import (CameraInfo, CameraInfoError, CameraPose, default_camera, normalized_map, project,
-                        undistort_pixels)
-from sim.world import load_world
+from domain.camera import CameraInfo, CameraInfoError, CameraPose, default_camera, project, undistort_pixels
+from domain.world import load_world
+from sim.scene import normalized_map
 
 # Written in the layout of ROS camera_calibration_parsers (e.g. ~/.ros/camera_info/overhead.yaml).
 ROS_FILE = """\

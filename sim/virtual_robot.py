@@ -43,9 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from domain.geometry import Obstacles, wrap_angle
+from domain.world import World
 from sim import kinematics, lidar
-from sim.geometry import Obstacles
-from sim.world import World
 from wire import codecs, keys
 from wire.subscriber import decode_json, subscribe
 
@@ -302,7 +302,7 @@ class VirtualRobot:
         ts, xs, ys, yaws = (np.array(c) for c in zip(*history))
         times = t - self.scanner.beam_lags()
         yaw = np.interp(times, ts, np.unwrap(yaws))
-        return np.column_stack([np.interp(times, ts, xs), np.interp(times, ts, ys), kinematics.wrap_angle(yaw)])
+        return np.column_stack([np.interp(times, ts, xs), np.interp(times, ts, ys), wrap_angle(yaw)])
 
     def publish_scan(self, t: float) -> None:
         model = self.scanner

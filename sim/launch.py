@@ -1,4 +1,9 @@
-"""Process entry points for ``arena sim robot`` and ``arena sim camera``."""
+"""Launching the simulated hardware: the process entry points of ``arena sim robot`` and ``arena sim camera``.
+
+``run_robot`` starts a :class:`sim.virtual_robot.VirtualRobot` with the models its flags choose
+(:func:`robot_models`), optionally publishing camera frames too; ``run_camera`` renders robots from their
+ground truth into one overhead camera (:class:`CameraPublisher`).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,7 @@ import threading
 
 import numpy as np
 
-from sim.world import load_world
+from domain.world import load_world
 from wire import codecs, keys
 from wire.lifecycle import Shutdown
 from wire.options import zenoh_options
@@ -38,7 +43,7 @@ class CameraPublisher:
     """
 
     def __init__(self, world, session, args: argparse.Namespace, seed: int = 0) -> None:
-        from sim.camera import CameraInfo, CameraPose, default_camera
+        from domain.camera import CameraInfo, CameraPose, default_camera
         from sim.render import OverheadRenderer, RenderOptions
 
         width, height = _resolution(args.resolution)
@@ -77,7 +82,7 @@ def robot_models(args: argparse.Namespace):
     the paper's ideal ones with ``--ideal``; ``--latency`` applies to either."""
     from sim import kinematics
     from sim.lidar import LidarModel
-    from sim.robot_node import OdometryModel
+    from sim.virtual_robot import OdometryModel
 
     realistic_only = {"--lidar-driver": args.lidar_driver, "--odom-scale-error": args.odom_scale_error,
                       "--odom-slip": args.odom_slip}
@@ -96,7 +101,7 @@ def robot_models(args: argparse.Namespace):
 
 
 def run_robot(args: argparse.Namespace) -> int:
-    from sim.robot_node import VirtualRobot
+    from sim.virtual_robot import VirtualRobot
 
     world = load_world(args.world)
     realism, scanner, odometry = robot_models(args)
@@ -156,7 +161,7 @@ class _TruthFollower:
 
 
 def run_camera(args: argparse.Namespace) -> int:
-    from sim.robot_node import SimClock
+    from sim.virtual_robot import SimClock
 
     world = load_world(args.world)
     shutdown = Shutdown()

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from arena.processes import ProcessGroup, arena_argv
-from sim.camera import CameraInfo, CameraPose, project
-from sim.robot_node import SimClock
-from sim.world import load_world
+from domain.camera import CameraInfo, CameraPose, project
+from domain.world import load_world
+from sim.virtual_robot import SimClock
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import decode_json, subscribe
@@ -334,7 +334,7 @@ def test_robot_camera_renders_the_truth_not_odom(robot):
 
 
 def default_camera_of(world):
-    from sim.camera import default_camera
+    from domain.camera import default_camera
 
     return default_camera(world, 1280, 720)
 
@@ -356,7 +356,7 @@ def bare_session(zenoh_ports):
 
 
 def _stepped_robot(session, **models):
-    from sim.robot_node import VirtualRobot
+    from sim.virtual_robot import VirtualRobot
 
     robot = VirtualRobot(load_world("stage1"), session, "tb3_hand", **models)
     robot.clock = ManualClock()
@@ -366,7 +366,7 @@ def _stepped_robot(session, **models):
 def test_a_command_acts_from_exactly_its_arrival_plus_the_latency(bare_session):
     from sim.kinematics import Realism
     from sim.lidar import LidarModel
-    from sim.robot_node import OdometryModel
+    from sim.virtual_robot import OdometryModel
 
     robot = _stepped_robot(bare_session, realism=Realism(latency=0.1), scanner=LidarModel.ideal(),
                            odometry=OdometryModel.ideal())
@@ -388,7 +388,7 @@ def test_each_beam_is_cast_from_the_pose_at_its_measurement_time(bare_session):
 
     from sim import lidar
     from sim.kinematics import Realism
-    from sim.robot_node import OdometryModel
+    from sim.virtual_robot import OdometryModel
 
     noiseless = replace(lidar.LidarModel.realistic(), noise_sigma=0.0, noise_fraction=0.0, dropout=0.0,
                         glancing_dropout=0.0)
@@ -420,9 +420,9 @@ def test_each_beam_is_cast_from_the_pose_at_its_measurement_time(bare_session):
 def test_flags_choose_the_models():
     from arena.cli import build_parser
     from sim.kinematics import Realism
+    from sim.launch import robot_models
     from sim.lidar import LidarModel
-    from sim.nodes import robot_models
-    from sim.robot_node import OdometryModel
+    from sim.virtual_robot import OdometryModel
 
     def models(*flags):
         return robot_models(build_parser().parse_args(["sim", "robot", *flags]))
