@@ -18,10 +18,10 @@ from fastapi import APIRouter, HTTPException, status
 from pydantic import BaseModel, Field
 
 from agent.metrics import read_metrics
+from agent.run_files import CONFIG, METRICS
 from evaluation.api.deps import READ, errors
 
 RUNS_ENV = "ARENA_RUNS_DIR"
-METRICS, CONFIG = "episodes.csv", "config.json"  # agent.train's file names (importing it would load torch)
 PATTERNS = [f"*/{METRICS}", f"*/*/{METRICS}", f"*/*/*/{METRICS}"]
 
 router = APIRouter(prefix="/runs", tags=["training runs"])
