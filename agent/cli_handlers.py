@@ -7,7 +7,6 @@ import math
 import json
 import shlex
 import signal
-from dataclasses import replace
 from pathlib import Path
 
 from agent.config import preset_config
@@ -30,7 +29,7 @@ def train_command(args: argparse.Namespace) -> int:
                 raise ValueError(f"--{name} {given} does not match the run in {out} ({getattr(config, name)})")
         if args.episodes is not None:  # the model file's command records how the run got its episodes
             more = shlex.join(["arena", "train", "--out", str(out), "--resume", "--episodes", str(args.episodes)])
-            config = replace(config, episodes=args.episodes, command=f"{config.command} && {more}")
+            config = config.replace(episodes=args.episodes, command=f"{config.command} && {more}")
     else:
         world = args.world or (GENERATED if args.preset == "general" else None)
         if not (args.algo and world):
@@ -41,7 +40,7 @@ def train_command(args: argparse.Namespace) -> int:
         command = ["arena", "train", "--algo", config.algo, *(["--world", world] if world != GENERATED else []),
                    "--episodes", str(config.episodes), "--seed", str(config.seed), "--preset", config.preset,
                    "--out", str(out)]
-        config = replace(config, command=shlex.join(command))
+        config = config.replace(command=shlex.join(command))
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     shutdown = Shutdown()  # Ctrl-C / SIGTERM: finish the step, checkpoint, stop
     try:

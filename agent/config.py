@@ -30,74 +30,81 @@ evaluation does; with the fast preset's short budget that gave the more direct p
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, replace
+from typing import Literal, get_args
+
+from pydantic import Field, model_validator
 
 from agent.exploration import EpsilonSchedule
-from agent.learner import LearnerConfig
+from agent.learner import Algorithm, LearnerConfig, is_double
 from agent.networks import NETWORKS, NetworkSpec
+from domain.config import FrozenConfig
 from domain.scan import REDUCTIONS
 
-PRESETS = ("fast", "paper", "released", "general")
+Preset = Literal["fast", "paper", "released", "general"]
+SensorModels = Literal["ideal", "realistic"]
+PRESETS: tuple[str, ...] = get_args(Preset)
 GENERATED = "generated"  # the world name that means "procedurally generated arenas"
-SENSOR_MODELS = ("ideal", "realistic")
+SENSOR_MODELS: tuple[str, ...] = get_args(SensorModels)
 
 PAPER_EPISODES = {"stage1": 3000, "stage2": 5000, "stage3": 5000}
 FAST_EPISODES = {"stage1": 4000, "stage2": 5000, "stage3": 5000}
 GENERAL_EPISODES = 30000
 
 
-@dataclass(frozen=True)
-class TrainConfig:
-    algo: str = "ddqn"
+class TrainConfig(FrozenConfig):
+    """A training run. The algorithm is stored once, here (``algo``); the learner's DDQN switch follows
+    from it (:attr:`double`). A run's ``config.json`` is :meth:`to_json`; :meth:`from_dict` also reads the
+    files written before that, whose ``learner`` repeats the algorithm (it must agree with ``algo``)."""
+
+    algo: Algorithm = "ddqn"
     world: str = "stage2"
-    episodes: int = 3000
+    episodes: int = Field(3000, ge=1)
     seed: int = 1
-    preset: str = "fast"
-    task: str = "paper"                    # domain.task.TaskConfig preset: "paper" or "released"
-    n_envs: int = 32                       # env copies stepped together
+    preset: Preset = "fast"
+    task: Literal["paper", "released"] = "paper"  # domain.task.TaskConfig preset
+    n_envs: int = Field(32, ge=1)  # env copies stepped together
     network: NetworkSpec = NetworkSpec()
     learner: LearnerConfig = LearnerConfig()
     epsilon: EpsilonSchedule = EpsilonSchedule()
-    batch_size: int = 64
-    replay_size: int = 1_000_000
-    learning_starts: int = 64              # transitions in replay before the first update
-    transitions_per_update: int = 1        # env transitions collected per gradient update
-    continue_after_goal: bool = False      # after an arrival, drive on from there to a new goal (see below)
-    sensors: str = "ideal"                 # lidar and actuation models: "ideal" (the paper's) or "realistic"
-    randomise: bool = False                # draw the sensor and actuation parameters per episode
-    snapshot_every: int = 0                # episodes between copies of the policy in snapshots/ (0: none)
-    observation: str = "beam"              # scan reduction to 24 ranges: "beam" or "sector_min" (domain.scan)
-    checkpoint_every_s: float = 120.0      # wall-clock seconds between checkpoints
-    command: str = ""                      # the command line that started the run (for the model file)
+    batch_size: int = Field(64, ge=1)
+    replay_size: int = Field(1_000_000, ge=1)
+    learning_starts: int = 64  # transitions in replay before the first update
+    transitions_per_update: int = Field(1, ge=1)  # env transitions collected per gradient update
+    continue_after_goal: bool = False  # after an arrival, drive on from there to a new goal (see below)
+    sensors: SensorModels = "ideal"  # lidar and actuation models: "ideal" (the paper's) or "realistic"
+    randomise: bool = False  # draw the sensor and actuation parameters per episode
+    snapshot_every: int = 0  # episodes between copies of the policy in snapshots/ (0: none)
+    observation: Literal[REDUCTIONS] = "beam"  # scan reduction to 24 ranges (domain.scan.REDUCTIONS)
+    checkpoint_every_s: float = 120.0  # wall-clock seconds between checkpoints
+    command: str = ""  # the command line that started the run (for the model file)
 
-    def __post_init__(self) -> None:
-        if self.preset not in PRESETS:
-            raise ValueError(f"unknown preset {self.preset!r}: expected one of {', '.join(PRESETS)}")
-        if self.sensors not in SENSOR_MODELS:
-            raise ValueError(f"unknown sensor models {self.sensors!r}: expected one of {', '.join(SENSOR_MODELS)}")
-        if self.observation not in REDUCTIONS:
-            raise ValueError(f"unknown observation {self.observation!r}: expected one of {', '.join(REDUCTIONS)}")
-        if self.task not in ("paper", "released"):
-            raise ValueError(f"unknown task rules {self.task!r}: expected 'paper' or 'released'")
-        for name in ("episodes", "n_envs", "batch_size", "replay_size", "transitions_per_update"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+    @model_validator(mode="before")
+    @classmethod
+    def _algorithm_once(cls, data):
+        """A config.json written before the algorithm was stored once repeats it as ``learner.algo``."""
+        learner = data.get("learner") if isinstance(data, dict) else None
+        if isinstance(learner, dict) and "algo" in learner:
+            learner = dict(learner)
+            repeated = learner.pop("algo")
+            if repeated != data.get("algo", cls.model_fields["algo"].default):
+                raise ValueError(f"algo {data.get('algo')!r} and learner.algo {repeated!r} disagree")
+            data = {**data, "learner": learner}
+        return data
+
+    @property
+    def double(self) -> bool:
+        """The learner's switch: DDQN's target for ``algo == "ddqn"``, DQN's for ``"dqn"``."""
+        return is_double(self.algo)
 
     def to_dict(self) -> dict:
-        data = asdict(self)
-        data["network"] = self.network.to_dict()
-        return data
+        return self.model_dump(mode="json")
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
 
     @classmethod
     def from_dict(cls, data: dict) -> "TrainConfig":
-        data = dict(data)
-        data["network"] = NetworkSpec.from_dict(data["network"])
-        data["learner"] = LearnerConfig(**data["learner"])
-        data["epsilon"] = EpsilonSchedule(**data["epsilon"])
-        return cls(**data)
+        return cls.model_validate(data)
 
     @property
     def generated(self) -> bool:
@@ -118,20 +125,19 @@ def preset_config(preset: str, *, algo: str, world: str, episodes: int | None = 
         raise ValueError(f"unknown preset {preset!r}: expected one of {', '.join(PRESETS)}")
     episodes = episodes or default_episodes(preset, world)
     paper = TrainConfig(algo=algo, world=world, episodes=episodes, seed=seed, preset=preset, command=command,
-                        n_envs=1, learner=LearnerConfig(algo=algo), transitions_per_update=1,
-                        continue_after_goal=True)
+                        n_envs=1, transitions_per_update=1, continue_after_goal=True)
     if preset == "paper":
         return paper
     if preset == "released":
-        return replace(paper, network=NETWORKS["released"], task="released")
-    fast = replace(
-        paper, n_envs=32, continue_after_goal=False, batch_size=128, transitions_per_update=8,
+        return paper.replace(network=NETWORKS["released"], task="released")
+    fast = paper.replace(
+        n_envs=32, continue_after_goal=False, batch_size=128, transitions_per_update=8,
         learning_starts=5_000, replay_size=300_000,
-        learner=LearnerConfig(algo=algo, lr=2.5e-4, lr_final=5e-5, grad_clip=10.0, target_update=250),
+        learner=LearnerConfig(lr=2.5e-4, lr_final=5e-5, grad_clip=10.0, target_update=250),
         epsilon=EpsilonSchedule(start=1.0, end=0.05, decay=0.995),
     )
     if preset == "fast":
         return fast
-    return replace(fast, world=GENERATED, sensors="realistic", randomise=True, replay_size=500_000, snapshot_every=1000,
-                   observation="sector_min",
-                   epsilon=EpsilonSchedule(start=1.0, end=0.05, decay=0.9995))
+    return fast.replace(world=GENERATED, sensors="realistic", randomise=True, replay_size=500_000, snapshot_every=1000,
+                        observation="sector_min",
+                        epsilon=EpsilonSchedule(start=1.0, end=0.05, decay=0.9995))

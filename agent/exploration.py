@@ -10,20 +10,22 @@ With the paper's ``start = 1.0, decay = 0.99, end = 0.05`` exploration reaches i
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+from pydantic import Field, model_validator
+
+from domain.config import FrozenConfig
 
 
-@dataclass(frozen=True)
-class EpsilonSchedule:
-    start: float = 1.0
-    end: float = 0.05
-    decay: float = 0.99
+class EpsilonSchedule(FrozenConfig):
+    start: float = Field(1.0, ge=0.0, le=1.0)
+    end: float = Field(0.05, ge=0.0, le=1.0)
+    decay: float = Field(0.99, gt=0.0, le=1.0)
 
-    def __post_init__(self) -> None:
-        if not (0.0 <= self.end <= self.start <= 1.0 and 0.0 < self.decay <= 1.0):
-            raise ValueError(f"invalid epsilon schedule: {self} (need 0 <= end <= start <= 1, 0 < decay <= 1)")
+    @model_validator(mode="after")
+    def _end_not_above_start(self) -> "EpsilonSchedule":
+        if self.end > self.start:
+            raise ValueError(f"epsilon end ({self.end}) must not exceed start ({self.start})")
+        return self
 
     def __call__(self, episodes_done: int) -> float:
         return max(self.end, self.start * self.decay ** episodes_done)

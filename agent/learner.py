@@ -6,45 +6,40 @@ The two algorithms differ only in how the value of the next state is estimated (
 * DDQN: ``Q_target(s', argmax_a Q_online(s', a))``: the online network selects, the target evaluates,
   which removes DQN's overestimation bias (van Hasselt et al., 2016).
 
-Everything else (loss, optimiser, hard target updates, gradient clipping) is shared.
+Everything else (loss, optimiser, hard target updates, gradient clipping) is shared: :class:`LearnerConfig`
+holds it, and the switch is the run's algorithm (``TrainConfig.algo``, stored once), handed to
+:class:`Learner` as ``double``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Literal, get_args
 
 import torch
+from pydantic import Field
 from torch import nn
 from torch.nn import functional as F
 
 from agent.networks import NetworkSpec, build_q_network
 from agent.replay import Batch
+from domain.config import FrozenConfig
 
-ALGORITHMS = ("dqn", "ddqn")
+Algorithm = Literal["dqn", "ddqn"]
+ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
 
 
-@dataclass(frozen=True)
-class LearnerConfig:
-    algo: str = "ddqn"
-    lr: float = 2.5e-4
-    lr_final: float | None = None     # anneal linearly from lr to this over the run; None: constant lr
-    gamma: float = 0.99
-    loss: str = "mse"                 # "mse" (the paper's Keras code) or "huber"
-    grad_clip: float | None = None    # max global gradient norm; None: no clipping
-    target_update: int = 2000         # gradient updates between hard copies online -> target
+def is_double(algo: str) -> bool:
+    """True for DDQN: decouple action selection (online net) from evaluation (target net)."""
+    return algo == "ddqn"
 
-    def __post_init__(self) -> None:
-        if self.algo not in ALGORITHMS:
-            raise ValueError(f"unknown algorithm {self.algo!r}: expected one of {', '.join(ALGORITHMS)}")
-        if self.loss not in ("mse", "huber"):
-            raise ValueError(f"unknown loss {self.loss!r}: expected 'mse' or 'huber'")
-        if not 0.0 <= self.gamma <= 1.0 or self.lr <= 0 or (self.lr_final or 1) <= 0 or self.target_update < 1:
-            raise ValueError(f"invalid learner settings: {self}")
 
-    @property
-    def double(self) -> bool:
-        """True for DDQN: decouple action selection (online net) from evaluation (target net)."""
-        return self.algo == "ddqn"
+class LearnerConfig(FrozenConfig):
+    lr: float = Field(2.5e-4, gt=0)
+    lr_final: float | None = Field(None, gt=0)  # anneal linearly from lr to this over the run; None: constant lr
+    gamma: float = Field(0.99, ge=0.0, le=1.0)
+    loss: Literal["mse", "huber"] = "mse"  # "mse" (the paper's Keras code) or "huber"
+    grad_clip: float | None = None  # max global gradient norm; None: no clipping
+    target_update: int = Field(2000, ge=1)  # gradient updates between hard copies online -> target
 
 
 def next_state_value(online: nn.Module, target: nn.Module, next_obs: torch.Tensor, double: bool) -> torch.Tensor:
@@ -63,11 +58,11 @@ def td_target(reward: torch.Tensor, terminal: torch.Tensor, next_value: torch.Te
 
 
 class Learner:
-    """Online and target Q-networks with their optimiser."""
+    """Online and target Q-networks with their optimiser; ``double``: DDQN's target (else DQN's)."""
 
-    def __init__(self, spec: NetworkSpec, config: LearnerConfig, seed: int = 0) -> None:
+    def __init__(self, spec: NetworkSpec, config: LearnerConfig, *, double: bool, seed: int = 0) -> None:
         torch.manual_seed(seed)
-        self.spec, self.config = spec, config
+        self.spec, self.config, self.double = spec, config, double
         self.online = build_q_network(spec)
         self.target = build_q_network(spec)
         self.target.load_state_dict(self.online.state_dict())
@@ -88,7 +83,7 @@ class Learner:
         cfg = self.config
         with torch.no_grad():
             self.online.eval()
-            next_value = next_state_value(self.online, self.target, batch.next_obs, cfg.double)
+            next_value = next_state_value(self.online, self.target, batch.next_obs, self.double)
             target = td_target(batch.reward, batch.terminal, next_value, cfg.gamma)
         self.online.train()
         q = self.online(batch.obs).gather(1, batch.action.unsqueeze(1)).squeeze(1)

@@ -7,39 +7,36 @@ released code's variant (two hidden layers of 256, dropout 0.2 before the output
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from typing import Annotated
 
 import numpy as np
 import torch
+from pydantic import Field
 from torch import nn
 
+from domain.config import FrozenConfig
 from domain.task import OBS_SIZE
 
 N_ACTIONS = 5
 
 
-@dataclass(frozen=True)
-class NetworkSpec:
+class NetworkSpec(FrozenConfig):
     """Shape of a Q-network; ``dropout`` > 0 inserts a Dropout layer before the output layer."""
 
-    obs_size: int = OBS_SIZE
-    n_actions: int = N_ACTIONS
-    hidden: tuple[int, ...] = (256, 256, 256)
-    dropout: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.obs_size < 1 or self.n_actions < 1 or not self.hidden or min(self.hidden) < 1:
-            raise ValueError(f"invalid network shape: {self}")
-        if not 0.0 <= self.dropout < 1.0:
-            raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
+    obs_size: int = Field(OBS_SIZE, ge=1)
+    n_actions: int = Field(N_ACTIONS, ge=1)
+    hidden: Annotated[tuple[Annotated[int, Field(ge=1)], ...], Field(min_length=1)] = (256, 256, 256)
+    dropout: float = Field(0.0, ge=0.0, lt=1.0)
 
     def to_dict(self) -> dict:
-        return {**asdict(self), "hidden": list(self.hidden)}
+        return self.model_dump(mode="json")
 
     @classmethod
     def from_dict(cls, data: dict) -> "NetworkSpec":
-        return cls(obs_size=int(data["obs_size"]), n_actions=int(data["n_actions"]),
-                   hidden=tuple(int(h) for h in data["hidden"]), dropout=float(data.get("dropout", 0.0)))
+        """From a model file's or a run's ``network``: shape keys required, ``dropout`` 0 where missing,
+        other keys ignored."""
+        return cls(obs_size=data["obs_size"], n_actions=data["n_actions"], hidden=data["hidden"],
+                   dropout=data.get("dropout", 0.0))
 
 
 PAPER_NETWORK = NetworkSpec()

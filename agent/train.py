@@ -18,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 import torch
+from pydantic import ValidationError
 
 from agent.config import TrainConfig
 from agent.exploration import epsilon_greedy
@@ -28,6 +29,7 @@ from agent.networks import configure_torch_for_cpu
 from agent.replay import ReplayBuffer
 from agent.run_files import CHECKPOINT, CONFIG, METRICS, MODEL, REPLAY, SNAPSHOTS
 from domain import __version__
+from domain.config import error_line
 from domain.task import Outcome, TaskConfig, task_config
 from domain.world import load_world
 from sim.goals import GoalSampler
@@ -64,7 +66,7 @@ class Trainer:
         self.config, self.out = config, Path(out)
         self.world = None if config.generated else load_world(config.world)
         self.task = task_config(config.task)
-        self.learner = Learner(config.network, config.learner, seed=config.seed)
+        self.learner = Learner(config.network, config.learner, double=config.double, seed=config.seed)
         self.replay = ReplayBuffer(config.replay_size, config.network.obs_size, seed=config.seed)
         self.rng = np.random.default_rng(config.seed)
         self.progress = Progress()
@@ -246,4 +248,7 @@ def load_run_config(out: Path) -> TrainConfig:
     path = Path(out) / CONFIG
     if not path.exists():
         raise FileNotFoundError(f"{out}: not a training run ({CONFIG} missing)")
-    return TrainConfig.from_dict(json.loads(path.read_text()))
+    try:
+        return TrainConfig.from_dict(json.loads(path.read_text()))
+    except ValidationError as exc:
+        raise ValueError(f"{path}: {error_line(exc)}") from None

@@ -39,8 +39,19 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, ConnectionError) as exc:  # bad input: one clear line
         if args.verbose >= 2:
             raise
-        print(f"arena {args.command}: error: {exc}", file=sys.stderr)
+        print(f"arena {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+
+
+def _one_line(exc: Exception) -> str:
+    """A configuration's pydantic ValidationError (several lines, with links) as one line; others as they are."""
+    from pydantic import ValidationError
+
+    if isinstance(exc, ValidationError):
+        from domain.config import error_line
+
+        return error_line(exc)
+    return str(exc)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,6 @@ import statistics
 import sys
 import tempfile
 import time
-from dataclasses import replace
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -42,8 +41,8 @@ WORLD, TARGET = "stage2", 0.95
 
 def arena_config(learning_starts: int):
     config = preset_config("fast", algo="ddqn", world=WORLD, episodes=10**7, seed=1)
-    return replace(config, learning_starts=learning_starts, learner=replace(config.learner, lr_final=None),
-                   checkpoint_every_s=1e9)
+    return config.replace(learning_starts=learning_starts, learner=config.learner.replace(lr_final=None),
+                          checkpoint_every_s=1e9)
 
 
 def sb3_model(learning_starts: int, total_steps: int, explore_steps: int = 100_000):
@@ -113,7 +112,7 @@ def arena_time_to_target(budget_s: float, check_every: float) -> tuple[float | N
     arena_settings(True)
     with tempfile.TemporaryDirectory() as out:
         config = preset_config("fast", algo="ddqn", world=WORLD, seed=1)  # exactly `arena train`'s run
-        trainer = Trainer(replace(config, checkpoint_every_s=1e9), Path(out))
+        trainer = Trainer(config.replace(checkpoint_every_s=1e9), Path(out))
         start, state = time.monotonic(), {"next": check_every, "reached": None, "rate": 0.0}
 
         def stop() -> bool:

@@ -25,11 +25,12 @@ pose, and a timeout only applies when neither happened.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Annotated, NamedTuple
 
 import numpy as np
+from pydantic import Field
 
+from domain.config import FrozenConfig
 from domain.robot import FOOTPRINT_RADIUS, TRACKER_MARGIN, footprint_contact
 from domain.scan import valid_returns
 from domain.task import TaskConfig
@@ -39,26 +40,19 @@ from evaluation.models import Outcome
 _PAPER = TaskConfig.paper()
 
 
-@dataclass(frozen=True)
-class TrialRules:
-    goal_radius: float = _PAPER.goal_radius  # m
-    collision_range: float = _PAPER.collision_distance  # m: a valid laser return shorter than this
-    timeout: float = _PAPER.max_steps * _PAPER.dt  # s of message-stamp time
-    footprint_radius: float = FOOTPRINT_RADIUS  # m: the robot's footprint as a disk around its centre
-    footprint_margin: float = TRACKER_MARGIN  # m added to the footprint for the decisive pose's error
-    stall_speed: float = 0.05  # m/s: a commanded linear.x above this is forward motion
-    stall_time: float = 1.0  # s of stamp time commanding forward without moving: a stall
-    stall_distance: float = 0.03  # m: moving less than this from where the stall began is not moving
-    command_hold: float = 0.5  # s a command stays in force (the Burger's and the virtual robot's motor timeout)
+Positive = Annotated[float, Field(gt=0)]  # and finite: FrozenConfig refuses NaN and infinity
 
-    def __post_init__(self) -> None:
-        for name in ("goal_radius", "collision_range", "timeout", "footprint_radius", "stall_speed", "stall_time",
-                     "stall_distance", "command_hold"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"trial rule {name} must be a positive number, got {value}")
-        if not (math.isfinite(self.footprint_margin) and self.footprint_margin >= 0):
-            raise ValueError(f"trial rule footprint_margin must be a number >= 0, got {self.footprint_margin}")
+
+class TrialRules(FrozenConfig):
+    goal_radius: Positive = _PAPER.goal_radius  # m
+    collision_range: Positive = _PAPER.collision_distance  # m: a valid laser return shorter than this
+    timeout: Positive = _PAPER.max_steps * _PAPER.dt  # s of message-stamp time
+    footprint_radius: Positive = FOOTPRINT_RADIUS  # m: the robot's footprint as a disk around its centre
+    footprint_margin: float = Field(TRACKER_MARGIN, ge=0)  # m added to the footprint for the decisive pose's error
+    stall_speed: Positive = 0.05  # m/s: a commanded linear.x above this is forward motion
+    stall_time: Positive = 1.0  # s of stamp time commanding forward without moving: a stall
+    stall_distance: Positive = 0.03  # m: moving less than this from where the stall began is not moving
+    command_hold: Positive = 0.5  # s a command stays in force (the Burger's and the virtual robot's motor timeout)
 
 
 class Ending(NamedTuple):

@@ -45,7 +45,6 @@ def test_dqn_and_ddqn_differ_only_in_who_selects_the_next_action():
     s = torch.zeros(4, 1)
     assert next_state_value(online, target, s, double=False).tolist() == [5.0] * 4  # max of target
     assert next_state_value(online, target, s, double=True).tolist() == [3.0] * 4   # target at online's argmax
-    assert LearnerConfig(algo="ddqn").double and not LearnerConfig(algo="dqn").double
 
 
 def test_td_target_bootstraps_unless_terminal():
@@ -92,7 +91,7 @@ def test_replay_ring_overwrites_oldest_and_round_trips(tmp_path):
 
 def test_learner_fits_a_one_step_problem_and_hard_copies_the_target():
     spec = NetworkSpec(obs_size=2, n_actions=2, hidden=(32,))
-    learner = Learner(spec, LearnerConfig(algo="ddqn", lr=1e-2, target_update=10), seed=0)
+    learner = Learner(spec, LearnerConfig(lr=1e-2, target_update=10), double=True, seed=0)
     buf = ReplayBuffer(256, obs_size=2, seed=0)
     obs = np.random.default_rng(0).normal(size=(256, 2)).astype(np.float32)
     actions = np.arange(256) % 2

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import pytest
 import torch
 
@@ -21,7 +19,7 @@ torch.set_num_threads(1)
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("general")
     config = preset_config("general", algo="ddqn", world=GENERATED, episodes=40, seed=5)
-    config = replace(config, snapshot_every=20, n_envs=8, network=NetworkSpec(hidden=(32, 32)), learning_starts=64)
+    config = config.replace(snapshot_every=20, n_envs=8, network=NetworkSpec(hidden=(32, 32)), learning_starts=64)
     train(config, out, progress_bar=False)
     return out
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,8 +23,8 @@ torch.set_num_threads(1)
 def tiny(episodes: int = 6, seed: int = 3, algo: str = "ddqn"):
     """A configuration small enough for a test: few copies, a small network, learning from the start."""
     config = preset_config("fast", algo=algo, world="stage1", episodes=episodes, seed=seed)
-    return replace(config, n_envs=4, network=NetworkSpec(hidden=(32, 32)), learning_starts=64,
-                   transitions_per_update=4, replay_size=5000, batch_size=32)
+    return config.replace(n_envs=4, network=NetworkSpec(hidden=(32, 32)), learning_starts=64,
+                          transitions_per_update=4, replay_size=5000, batch_size=32)
 
 
 def _rows_without_time(path):
