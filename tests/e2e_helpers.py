@@ -1,22 +1,10 @@
-"""Waiting on a running :class:`arena.pipeline.Pipeline` from the end-to-end tests, through its HTTP API."""
+"""Driving a running :class:`arena.pipeline.Pipeline` from the end-to-end tests, through its HTTP API. The
+waits are helpers.wait_until with ``check=pipe.check_alive``, so they fail at once if a part dies."""
 
 from __future__ import annotations
 
-import time
-
 from arena.pipeline import Pipeline
-
-
-def until(what: str, predicate, timeout: float, pipe: Pipeline, period: float = 0.2):
-    """Poll ``predicate`` until it returns something truthy (returned); fail if a part dies or time runs out."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        pipe.check_alive()
-        time.sleep(period)
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+from helpers import wait_until
 
 
 def start_next_trial(pipe: Pipeline, session_id: int, timeout: float = 60.0) -> dict:
@@ -32,10 +20,8 @@ def start_next_trial(pipe: Pipeline, session_id: int, timeout: float = 60.0) -> 
             refusals.append(str(exc))
             return None
 
-    try:
-        return until(f"session {session_id} to accept a trial", attempt, timeout, pipe, period=0.5)
-    except AssertionError as exc:
-        raise AssertionError(f"{exc}; last refusal: {refusals[-1]}") from None
+    return wait_until(attempt, timeout, f"session {session_id} to accept a trial", period=0.5,
+                      check=pipe.check_alive, detail=lambda: f"last refusal: {refusals[-1]}")
 
 
 def finished_trials(pipe: Pipeline, session_id: int) -> list[dict] | None:

@@ -16,8 +16,8 @@ import pytest
 import zenoh
 
 from arena.pipeline import Pipeline
-from helpers import free_port, shipped_model
-from e2e_helpers import finished_trials, start_next_trial, until
+from e2e_helpers import finished_trials, start_next_trial
+from helpers import free_port, shipped_model, wait_until
 from wire import codecs, keys
 from wire.codecs import DecodeError
 from wire.session import open_session
@@ -167,7 +167,8 @@ def test_garbage_on_every_key_is_counted_and_no_part_crashes_or_stalls(pipe):
                                               "robot_namespace": NS, "trials_per_goal": 1,
                                               "goals": [{"x": x, "y": y} for x, y in GOALS]})
     start_next_trial(pipe, session["id"])
-    until("the agent's status", lambda: (_live(pipe).get("agent") or {}).get("status"), 10, pipe)
+    wait_until(lambda: (_live(pipe).get("agent") or {}).get("status"), 10, "the agent's status", period=0.2,
+               check=pipe.check_alive)
     agent_before = _agent_malformed(pipe)
 
     sender = open_session()
@@ -192,7 +193,8 @@ def test_garbage_on_every_key_is_counted_and_no_part_crashes_or_stalls(pipe):
     assert any(f"malformed payload on {keys.cmd_vel(NS)}" in line for line in pipe.live["robot"].lines)
     assert flood.reset_answers and all(a.get("ok") is False for a in flood.reset_answers), flood.reset_answers
 
-    done = until("the session to finish", lambda: finished_trials(pipe, session["id"]), 150, pipe)
+    done = wait_until(lambda: finished_trials(pipe, session["id"]), 150, "the session to finish", period=0.2,
+                      check=pipe.check_alive)
     assert [t["outcome"] for t in done] and all(t["outcome"] in VALID for t in done), [t["outcome"] for t in done]
     assert sorted(t["goal_index"] for t in done) == [0, 1]
     for trial in done:

@@ -12,8 +12,8 @@ import numpy as np
 import yaml
 
 from arena.pipeline import Pipeline, RobotSpec
-from helpers import free_port, shipped_model
-from e2e_helpers import finished_trials, start_next_trial, until
+from e2e_helpers import finished_trials, start_next_trial
+from helpers import free_port, shipped_model, wait_until
 from domain.world import WORLDS_DIR
 
 WORLD = "stage1"
@@ -86,13 +86,14 @@ def test_router_topology_two_robots_one_tracker_survives_a_router_restart(zenoh_
 
         pipe.group.kill(pipe.live.pop("router"))
         for trial_id in cut.values():
-            until(f"trial {trial_id} to be ended", lambda: pipe.api.get(f"/api/trials/{trial_id}")["outcome"], 10, pipe)
+            wait_until(lambda: pipe.api.get(f"/api/trials/{trial_id}")["outcome"], 10, f"trial {trial_id} to be ended",
+                       period=0.2, check=pipe.check_alive)
         time.sleep(1.0)
         before = _pose_stamps(pipe)
         pipe.start_router(router_port)
         restarted = time.monotonic()
-        until("fresh poses of both robots", lambda: all(_pose_stamps(pipe).get(ns, 0) > t for ns, t in before.items()),
-              30, pipe, period=0.05)
+        wait_until(lambda: all(_pose_stamps(pipe).get(ns, 0) > t for ns, t in before.items()), 30,
+                   "fresh poses of both robots", period=0.05, check=pipe.check_alive)
         reconnect = time.monotonic() - restarted
         assert reconnect <= RECONNECT_WITHIN, f"poses reached the service {reconnect:.1f} s after the router restart"
 
@@ -100,8 +101,8 @@ def test_router_topology_two_robots_one_tracker_survives_a_router_restart(zenoh_
             start_next_trial(pipe, sid)  # the interrupted slot again; the service then runs the rest of the plan
         successes = 0
         for own, other in (ROBOTS, ROBOTS[::-1]):
-            trials = until(f"the session of {own.namespace} to finish",
-                           lambda: finished_trials(pipe, sessions[own.namespace]), 240, pipe, period=0.5)
+            trials = wait_until(lambda: finished_trials(pipe, sessions[own.namespace]), 240,
+                                f"the session of {own.namespace} to finish", period=0.5, check=pipe.check_alive)
             first = cut[own.namespace]
             assert {t["id"]: t["outcome"] for t in trials if t["outcome"] not in VALID} == {first: "interrupted"}
             counted = [t for t in trials if t["outcome"] in VALID]

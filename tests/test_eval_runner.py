@@ -22,13 +22,6 @@ from wire.session import open_session
 GOAL = (-1.5, 1.5)  # stage1's first evaluation goal, 2.12 m from the spawn (0, 0)
 
 
-@pytest.fixture
-def store(tmp_path):
-    store = Store.open(f"sqlite:///{tmp_path / 'arena.db'}")
-    yield store
-    store.close()
-
-
 FLOOR = """# stage1's floor with no walls: the arena is only marked on the floor, as a taped area is
 name: floor
 bounds: {xmin: -1.85, xmax: 1.85, ymin: -1.85, ymax: 1.85}
