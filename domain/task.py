@@ -16,11 +16,12 @@ Where training goals come from is the simulator's business (``sim.goals``); real
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
+from pydantic import Field
 
+from domain.config import FrozenConfig
 from domain.geometry import wrap_angle
 
 if TYPE_CHECKING:
@@ -62,26 +63,15 @@ _CODES = {Outcome.success: 1, Outcome.collision: 2, Outcome.timeout: 3}
 _OF_CODE = {code: outcome for outcome, code in _CODES.items()}
 
 
-@dataclass(frozen=True)
-class TaskConfig:
-    goal_radius: float = 0.25  # m, arrival when the robot centre is closer to the goal
-    collision_distance: float = 0.12  # m, collision when the clearance or any observed range is below
-    max_steps: int = 500
+class TaskConfig(FrozenConfig):
+    goal_radius: float = Field(0.25, gt=0)  # m, arrival when the robot centre is closer to the goal
+    collision_distance: float = Field(0.12, gt=0)  # m, collision when the clearance or any observed range is below
+    max_steps: int = Field(500, ge=1, strict=True)
     reward_goal: float = 200.0
     reward_collision: float = -20.0
-    dt: float = 0.2  # s per control step
+    dt: float = Field(0.2, gt=0)  # s per control step
     linear_speed: float = 0.15  # m/s, constant forward speed
-    actions: tuple[float, ...] = (-1.5, -0.75, 0.0, 0.75, 1.5)  # rad/s, one per discrete action
-
-    def __post_init__(self):
-        for name in ("goal_radius", "collision_distance", "dt"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"TaskConfig.{name} must be positive, got {getattr(self, name)}")
-        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
-            raise ValueError(f"TaskConfig.max_steps must be a positive int, got {self.max_steps!r}")
-        if len(self.actions) < 1:
-            raise ValueError("TaskConfig.actions must list at least one angular velocity")
-        object.__setattr__(self, "actions", tuple(float(a) for a in self.actions))
+    actions: Annotated[tuple[float, ...], Field(min_length=1)] = (-1.5, -0.75, 0.0, 0.75, 1.5)  # rad/s, one per action
 
     @classmethod
     def paper(cls) -> "TaskConfig":

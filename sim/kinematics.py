@@ -16,10 +16,10 @@ motors do:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+from pydantic import Field
 
+from domain.config import FrozenConfig
 from domain.geometry import wrap_angle
 from domain.robot import FOOTPRINT_RADIUS as ROBOT_RADIUS  # noqa: F401 (re-exported: the Burger as a disk, m)
 
@@ -29,32 +29,21 @@ MAX_LINEAR = 0.22  # m/s, the firmware's clamp on the commanded linear velocity 
 MAX_ANGULAR = 2.84  # rad/s, the firmware's clamp on the commanded angular velocity (Burger)
 
 
-@dataclass(frozen=True)
-class Realism:
+class Realism(FrozenConfig):
     """Departures from the ideal unicycle; each switch is off by default (the paper's simulator)."""
 
     wheel_saturation: bool = False  # the firmware's command clamp, then each wheel's
-    max_linear: float = MAX_LINEAR
-    max_angular: float = MAX_ANGULAR
-    max_wheel_speed: float = MAX_WHEEL_SPEED
-    wheel_separation: float = WHEEL_SEPARATION
+    max_linear: float = Field(MAX_LINEAR, gt=0)
+    max_angular: float = Field(MAX_ANGULAR, gt=0)
+    max_wheel_speed: float = Field(MAX_WHEEL_SPEED, gt=0)
+    wheel_separation: float = Field(WHEEL_SEPARATION, gt=0)
     acceleration_limit: bool = False
-    max_linear_accel: float = 2.5  # m/s^2 (TurtleBot3 Burger navigation limits)
-    max_angular_accel: float = 3.2  # rad/s^2
+    max_linear_accel: float = Field(2.5, gt=0)  # m/s^2 (TurtleBot3 Burger navigation limits)
+    max_angular_accel: float = Field(3.2, gt=0)  # rad/s^2
     motor_noise: bool = False
-    linear_noise: float = 0.01  # m/s, std of Gaussian noise on the applied v
-    angular_noise: float = 0.05  # rad/s, std on the applied w
-    latency: float = 0.0  # s from a command's arrival to its taking effect (at most one step)
-
-    def __post_init__(self):
-        if not 0 <= self.latency <= 1.0:
-            raise ValueError(f"Realism.latency must be in [0, 1] s, got {self.latency}")
-        for name in ("max_linear", "max_angular", "max_wheel_speed", "wheel_separation", "max_linear_accel", "max_angular_accel"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"Realism.{name} must be positive, got {getattr(self, name)}")
-        for name in ("linear_noise", "angular_noise"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"Realism.{name} must be >= 0, got {getattr(self, name)}")
+    linear_noise: float = Field(0.01, ge=0)  # m/s, std of Gaussian noise on the applied v
+    angular_noise: float = Field(0.05, ge=0)  # rad/s, std on the applied w
+    latency: float = Field(0.0, ge=0, le=1.0)  # s from a command's arrival to its taking effect (at most one step)
 
     @classmethod
     def realistic(cls, latency: float = 0.05) -> "Realism":

@@ -34,50 +34,45 @@ itself (a ``LaserScan`` carries its ``angle_min``, ``angle_increment`` and range
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal, get_args
 
 import numpy as np
+from pydantic import Field, model_validator
 from scipy.special import ndtr
 
+from domain.config import FrozenConfig
 from domain.scan import OBS_RANGE_MAX, SCAN_BEAMS
 
 if TYPE_CHECKING:
     from domain.geometry import Obstacles
     from domain.world import World
 
-DRIVERS = ("lds01", "rep117")
+Driver = Literal["lds01", "rep117"]
+DRIVERS: tuple[str, ...] = get_args(Driver)
 _INCIDENCE_STEP = math.radians(0.5)  # rad: the neighbour ray that measures each beam's incidence angle
 
 
-@dataclass(frozen=True)
-class LidarModel:
+class LidarModel(FrozenConfig):
     """A planar scanner with evenly spread beams over a full turn; see the module docstring."""
 
-    n_beams: int = SCAN_BEAMS
-    range_min: float = 0.12  # m
+    n_beams: int = Field(SCAN_BEAMS, ge=1)
+    range_min: float = Field(0.12, ge=0)  # m
     range_max: float = OBS_RANGE_MAX  # m (3.5)
-    noise_sigma: float = 0.01  # m, range noise std (the floor of it when noise_fraction > 0)
-    noise_fraction: float = 0.0  # std as a fraction of the range, where that exceeds noise_sigma
+    noise_sigma: float = Field(0.01, ge=0)  # m, range noise std (the floor of it when noise_fraction > 0)
+    noise_fraction: float = Field(0.0, ge=0)  # std as a fraction of the range, where that exceeds noise_sigma
     noise_fraction_from: float = 0.5  # m: the fraction applies from this range on
-    dropout: float = 0.0  # probability that a beam returns nothing
-    glancing_dropout: float = 0.0  # extra dropout probability at 90 deg incidence
+    dropout: float = Field(0.0, ge=0, le=1)  # probability that a beam returns nothing
+    glancing_dropout: float = Field(0.0, ge=0, le=1)  # extra dropout probability at 90 deg incidence
     glancing_from_deg: float = 60.0  # incidence where the extra dropout starts
     mount_x: float = 0.0  # m, the scanner ahead (+) or behind (-) the turning centre
-    sweep_time: float = 0.0  # s per revolution (0: every beam at the scan's time)
-    driver: str | None = None  # how no return is published: None (ideal: range_max), "lds01" (0.0), "rep117" (inf)
+    sweep_time: float = Field(0.0, ge=0)  # s per revolution (0: every beam at the scan's time)
+    driver: Driver | None = None  # how no return is published: None (ideal: range_max), "lds01" (0.0), "rep117" (inf)
 
-    def __post_init__(self):
-        if self.n_beams < 1 or not (0 <= self.range_min < self.range_max):
-            raise ValueError(f"invalid lidar model {self}")
-        for name in ("noise_sigma", "noise_fraction", "sweep_time"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"LidarModel.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("dropout", "glancing_dropout"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ValueError(f"LidarModel.{name} must be a probability, got {getattr(self, name)}")
-        if self.driver is not None and self.driver not in DRIVERS:
-            raise ValueError(f"unknown lidar driver {self.driver!r}: expected one of {', '.join(DRIVERS)}")
+    @model_validator(mode="after")
+    def _range_limits_in_order(self) -> "LidarModel":
+        if not self.range_min < self.range_max:
+            raise ValueError(f"range_min ({self.range_min}) must be below range_max ({self.range_max})")
+        return self
 
     @classmethod
     def ideal(cls) -> "LidarModel":
@@ -115,8 +110,8 @@ class LidarModel:
 
     def scaled(self, noise: float = 1.0, dropout: float | None = None) -> "LidarModel":
         """This model with its noise multiplied by ``noise`` and (if given) the base dropout replaced."""
-        return replace(self, noise_sigma=self.noise_sigma * noise, noise_fraction=self.noise_fraction * noise,
-                       dropout=self.dropout if dropout is None else dropout)
+        return self.replace(noise_sigma=self.noise_sigma * noise, noise_fraction=self.noise_fraction * noise,
+                            dropout=self.dropout if dropout is None else dropout)
 
     def offsets(self, beams: np.ndarray | None = None) -> np.ndarray:
         """Beam angles (K,) in radians relative to the heading, for beam indices ``beams`` (default all)."""

@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Annotated
 
 import cv2
 import numpy as np
+from pydantic import AfterValidator, Field, model_validator
 
 from domain.camera import CameraInfo, CameraPose, default_camera, project
+from domain.config import FrozenConfig
 from domain.markers import aruco_dictionary, modules
 from domain.world import World, load_world
 from sim.markers import marker_texture, paste_texture
@@ -28,42 +31,40 @@ ROBOT_SIDE, ROBOT_TOP = (36, 36, 40), (56, 56, 60)  # BGR, TurtleBot3's dark pla
 PLATE_WHITE, INK_BLACK = 235, 25
 OCCLUDER = (80, 100, 120)
 NOISE_PAD = 64  # the noise bank is this much larger than a frame; each frame reads it at a random offset
+Positive = Annotated[float, Field(gt=0)]
 
 
-@dataclass(frozen=True)
-class RenderOptions:
+def _known_dictionary(name: str) -> str:
+    aruco_dictionary(name)  # fails early on an unknown name
+    return name
+
+
+class RenderOptions(FrozenConfig):
     """What the camera sees and how badly. Lengths in metres; the defaults are a TurtleBot3 Burger with a
     DICT_4X4_50 marker (12 cm black square) on a 16 cm white plate 20 cm above the floor.
 
     ``exposure`` (s) > 0 turns on motion blur along each robot's motion during the exposure;
     ``noise_sigma`` is Gaussian sensor noise in grey levels; ``gain`` scales every pixel."""
 
-    marker_dictionary: str = "DICT_4X4_50"
-    marker_size: float = 0.12
+    marker_dictionary: Annotated[str, AfterValidator(_known_dictionary)] = "DICT_4X4_50"
+    marker_size: Positive = 0.12
     plate_size: float = 0.16
-    marker_height: float = 0.20
+    marker_height: Positive = 0.20
     marker_offset: tuple[float, float] = (0.0, 0.0)  # marker centre in the robot frame (x forward, y left)
-    body_size: tuple[float, float] = (0.14, 0.18)  # length along the heading, width
-    body_height: float = 0.19
-    wall_height: float = 0.25
-    cylinder_height: float = 0.25
-    exposure: float = 0.0
-    noise_sigma: float = 0.0
-    gain: float = 1.0
+    body_size: tuple[Positive, Positive] = (0.14, 0.18)  # length along the heading, width
+    body_height: Positive = 0.19
+    wall_height: Positive = 0.25
+    cylinder_height: Positive = 0.25
+    exposure: float = Field(0.0, ge=0)
+    noise_sigma: float = Field(0.0, ge=0)
+    gain: Positive = 1.0
     shadow: ShadowBand | None = None
 
-    def __post_init__(self) -> None:
-        aruco_dictionary(self.marker_dictionary)  # fails early on an unknown name
-        positive = dict(marker_size=self.marker_size, marker_height=self.marker_height, body_height=self.body_height,
-                        body_length=self.body_size[0], body_width=self.body_size[1], wall_height=self.wall_height,
-                        cylinder_height=self.cylinder_height, gain=self.gain)
-        for name, value in positive.items():
-            if not value > 0:
-                raise ValueError(f"render option {name} must be positive, got {value}")
+    @model_validator(mode="after")
+    def _plate_holds_the_marker(self) -> "RenderOptions":
         if self.plate_size < self.marker_size:
             raise ValueError(f"plate_size ({self.plate_size}) must be at least marker_size ({self.marker_size})")
-        if self.exposure < 0 or self.noise_sigma < 0:
-            raise ValueError(f"exposure and noise_sigma must be >= 0, got {self.exposure}, {self.noise_sigma}")
+        return self
 
 
 @dataclass(frozen=True)

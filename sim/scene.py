@@ -15,9 +15,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pydantic import Field
 from scipy.interpolate import RectBivariateSpline
 
 from domain.camera import CameraInfo, CameraPose, undistort_pixels
+from domain.config import FrozenConfig
 from domain.markers import modules
 from domain.world import World
 from sim.markers import marker_texture, paste_texture
@@ -29,8 +31,7 @@ FLOOR_TEXEL = 0.005  # metres per floor-texture pixel
 FLOOR_MARGIN = 0.5  # floor texture reaches this far beyond the walls
 
 
-@dataclass(frozen=True)
-class ShadowBand:
+class ShadowBand(FrozenConfig):
     """A straight shadow across the floor (a beam or a person between the lamp and the arena).
 
     The band is centred on the line through ``through`` at ``angle_deg`` (world frame), ``width`` metres
@@ -39,13 +40,9 @@ class ShadowBand:
 
     through: tuple[float, float] = (0.0, 0.0)
     angle_deg: float = 30.0
-    width: float = 0.4
-    darkness: float = 0.5
-    softness: float = 0.1
-
-    def __post_init__(self) -> None:
-        if not (0.0 <= self.darkness <= 1.0) or self.width <= 0 or self.softness < 0:
-            raise ValueError(f"invalid shadow band {self}: expected 0 <= darkness <= 1, width > 0, softness >= 0")
+    width: float = Field(0.4, gt=0)
+    darkness: float = Field(0.5, ge=0.0, le=1.0)
+    softness: float = Field(0.1, ge=0)
 
     def light(self, floor_xy: np.ndarray) -> np.ndarray:
         """The fraction of light (..., ) reaching each floor point (..., 2)."""

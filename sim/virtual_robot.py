@@ -42,7 +42,9 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import Field
 
+from domain.config import FrozenConfig
 from domain.geometry import Obstacles, wrap_angle
 from domain.world import World
 from sim import kinematics, lidar
@@ -58,8 +60,7 @@ HISTORY = 16  # physics ticks of pose history kept for the scan's sweep (0.5 s a
 MAX_PENDING = 256  # commands waiting out their latency (about 5 s of a 50 Hz flood at 1 s latency)
 
 
-@dataclass(frozen=True)
-class OdometryModel:
+class OdometryModel(FrozenConfig):
     """How the Burger's wheel odometry departs from the truth.
 
     ``turtlebot3_node`` integrates the wheel encoders with the nominal wheel radius (0.033 m) and separation
@@ -70,14 +71,8 @@ class OdometryModel:
     namespace). Slip adds zero-mean noise of ``slip_noise`` times each wheel's travel in every physics tick (an
     estimate: no published figure for the Burger)."""
 
-    wheel_scale_error: float = 0.0  # max relative error of each wheel's reported travel (uniform, per robot)
-    slip_noise: float = 0.0  # std of each wheel's relative travel error per physics tick (1/30 s)
-
-    def __post_init__(self):
-        for name in ("wheel_scale_error", "slip_noise"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and 0 <= value < 0.5):
-                raise ValueError(f"OdometryModel.{name} must be in [0, 0.5), got {value}")
+    wheel_scale_error: float = Field(0.0, ge=0, lt=0.5)  # max relative error of each wheel's reported travel
+    slip_noise: float = Field(0.0, ge=0, lt=0.5)  # std of each wheel's relative travel error per physics tick (1/30 s)
 
     @classmethod
     def ideal(cls) -> "OdometryModel":

@@ -384,14 +384,12 @@ def test_a_command_acts_from_exactly_its_arrival_plus_the_latency(bare_session):
 def test_each_beam_is_cast_from_the_pose_at_its_measurement_time(bare_session):
     """A robot turning on the spot: beam i is measured (1 - (i + 1) / 360) * 0.2 s before the scan's stamp,
     from the scanner 0.032 m behind the centre at the heading of that moment."""
-    from dataclasses import replace
-
     from sim import lidar
     from sim.kinematics import Realism
     from sim.virtual_robot import OdometryModel
 
-    noiseless = replace(lidar.LidarModel.realistic(), noise_sigma=0.0, noise_fraction=0.0, dropout=0.0,
-                        glancing_dropout=0.0)
+    noiseless = lidar.LidarModel.realistic().replace(noise_sigma=0.0, noise_fraction=0.0, dropout=0.0,
+                                                     glancing_dropout=0.0)
     robot = _stepped_robot(bare_session, realism=Realism(), scanner=noiseless, odometry=OdometryModel.ideal())
     scans: queue.Queue = queue.Queue()
     subscribe(bare_session, keys.scan("tb3_hand"), codecs.decode_scan, lambda _k, m: scans.put(m))
@@ -432,7 +430,8 @@ def test_flags_choose_the_models():
     assert realism.latency == 0.05 and scanner.no_return == 0.0 and odometry.wheel_scale_error == 0.01
     assert models("--lidar-driver", "rep117")[1].no_return == math.inf
     assert models("--latency", "0.2")[0] == Realism.realistic(latency=0.2)
-    assert models("--odom-scale-error", "0.02", "--odom-slip", "0")[2] == OdometryModel(0.02, 0.0)
+    odometry = models("--odom-scale-error", "0.02", "--odom-slip", "0")[2]
+    assert odometry == OdometryModel(wheel_scale_error=0.02, slip_noise=0.0)
     assert models("--ideal") == (Realism(), LidarModel.ideal(), OdometryModel.ideal())
     assert models("--ideal", "--latency", "0.1")[0] == Realism(latency=0.1)
     with pytest.raises(ValueError, match="--lidar-driver"):

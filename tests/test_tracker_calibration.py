@@ -22,7 +22,7 @@ from tracker.charuco import CharucoBoardSpec, calibrate_camera, find_board, writ
 W, H = 640, 480
 K_TRUE = np.array([[520.0, 0.0, 321.5], [0.0, 518.0, 238.0], [0.0, 0.0, 1.0]])
 D_TRUE = np.array([-0.25, 0.08, 0.001, -0.0005, 0.0])
-SPEC = CharucoBoardSpec((7, 5), 0.04, 0.03, "DICT_5X5_100")
+SPEC = CharucoBoardSpec(squares=(7, 5), square_size=0.04, marker_size=0.03, dictionary="DICT_5X5_100")
 TEXELS_PER_M = 4000
 # (tilt about x deg, tilt about y deg, distance m, board centre offset x, y m)
 TILTED = [(0, 0, 0.5, 0, 0), (30, 0, 0.5, 0, 0), (-30, 0, 0.5, 0, 0), (0, 30, 0.5, 0, 0), (0, -30, 0.5, 0, 0),
@@ -127,7 +127,7 @@ def test_images_without_the_board_or_of_mixed_size_are_refused(tilted_views):
     with pytest.raises(CalibrationError, match=r"differ in size"):
         calibrate_camera([tilted_views[0], cv2.resize(tilted_views[1], (320, 240))], SPEC)
     with pytest.raises(ValueError, match=r"smaller than the square size"):
-        CharucoBoardSpec((7, 5), 0.04, 0.05)
+        CharucoBoardSpec(squares=(7, 5), square_size=0.04, marker_size=0.05)
 
 
 def test_calibrate_camera_command(tilted_views, tmp_path, capsys):

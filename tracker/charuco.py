@@ -17,12 +17,15 @@ import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
 import cv2
 import numpy as np
 import yaml
+from pydantic import Field, model_validator
 
 from domain.camera import CameraInfo
+from domain.config import FrozenConfig
 from domain.markers import aruco_dictionary
 from tracker.calibration import CalibrationError
 from tracker.detector import to_gray
@@ -33,24 +36,23 @@ MAX_REL_STD_F = 0.02  # refuse when the focal length's standard deviation exceed
 MAX_REL_STD_C = 0.03  # ... or the principal point's exceeds 3 % of the image size
 
 
-@dataclass(frozen=True)
-class CharucoBoardSpec:
+class CharucoBoardSpec(FrozenConfig):
     """A printed ChArUco board: (squares across, squares down), square and marker sides in metres."""
 
-    squares: tuple[int, int] = (7, 5)
-    square_size: float = 0.04
-    marker_size: float = 0.03
+    squares: tuple[Annotated[int, Field(ge=3)], Annotated[int, Field(ge=3)]] = (7, 5)  # a board has 3 x 3 or more
+    square_size: float = Field(0.04, gt=0)
+    marker_size: float = Field(0.03, gt=0)
     dictionary: str = "DICT_5X5_100"
 
-    def __post_init__(self) -> None:
-        if min(self.squares) < 3:
-            raise ValueError(f"a ChArUco board needs at least 3 x 3 squares, got {self.squares[0]} x {self.squares[1]}")
-        if not 0 < self.marker_size < self.square_size:
-            raise ValueError(f"marker size must be positive and smaller than the square size, got marker "
-                             f"{self.marker_size} m, square {self.square_size} m")
+    @model_validator(mode="after")
+    def _markers_fit(self) -> "CharucoBoardSpec":
+        if not self.marker_size < self.square_size:
+            raise ValueError(f"marker size must be smaller than the square size, got marker {self.marker_size} m, "
+                             f"square {self.square_size} m")
         markers = (self.squares[0] * self.squares[1]) // 2
         if aruco_dictionary(self.dictionary).bytesList.shape[0] < markers:
             raise ValueError(f"{self.dictionary} has fewer than the {markers} markers this board needs")
+        return self
 
     def board(self) -> cv2.aruco.CharucoBoard:
         return cv2.aruco.CharucoBoard(self.squares, self.square_size, self.marker_size,

@@ -92,7 +92,8 @@ def _calibrate_camera(args: argparse.Namespace) -> int:
     from tracker.charuco import CharucoBoardSpec, calibrate_camera, write_camera_info
     from tracker.sources import open_source
 
-    spec = CharucoBoardSpec(args.squares, args.square_size, args.marker_size, args.dictionary)
+    spec = CharucoBoardSpec(squares=args.squares, square_size=args.square_size, marker_size=args.marker_size,
+                            dictionary=args.dictionary)
     with open_source(args.source) as source:
         if source.live:
             raise ValueError(f"{args.source}: record the board views first (images or a video), then calibrate")

@@ -6,14 +6,15 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from pydantic import Field
 
+from domain.config import FrozenConfig
 from domain.markers import aruco_dictionary
 from tracker.filter import FilterSettings
 from wire.keys import check_namespace
 
 
-@dataclass(frozen=True)
-class RoiSettings:
+class RoiSettings(FrozenConfig):
     """Where to look for markers.
 
     A tracked robot is first measured at its predicted corners, then searched in a crop ``scale`` marker
@@ -24,16 +25,10 @@ class RoiSettings:
     prediction, no crops): slower, for comparison and diagnosis.
     """
 
-    scale: float = 3.0
-    full_frame_every: int = 30
+    scale: float = Field(3.0, ge=2.0)  # marker sides
+    full_frame_every: int = Field(30, ge=1)  # frames
     lost_search_for: float = 10.0
     tracking: bool = True
-
-    def __post_init__(self) -> None:
-        if not self.scale >= 2.0:
-            raise ValueError(f"roi scale must be >= 2 marker sides, got {self.scale}")
-        if self.full_frame_every < 1:
-            raise ValueError(f"full_frame_every must be >= 1 frame, got {self.full_frame_every}")
 
 
 @dataclass(frozen=True)

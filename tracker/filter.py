@@ -20,8 +20,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
+
+from domain.config import FrozenConfig
 
 TRACKING, COASTING, LOST = "tracking", "coasting", "lost"
 
@@ -30,22 +34,19 @@ def wrap(angle: float) -> float:
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
-@dataclass(frozen=True)
-class FilterSettings:
-    position_noise: float = 0.002  # m, measurement standard deviation
-    yaw_noise: float = math.radians(0.5)  # rad
-    accel_noise: float = 1.0  # m/s^2, white-acceleration spectral density (sqrt)
-    yaw_accel_noise: float = 20.0  # rad/s^2; TurtleBot3 turn commands switch every 0.2 s
-    coast_timeout: float = 0.3  # s without an accepted measurement before the robot is reported lost
-    max_speed: float = 0.5  # m/s; TurtleBot3 Burger tops out at 0.22 m/s
-    max_yaw_rate: float = 6.0  # rad/s; Burger: 2.84 rad/s
-    gate_position: float = 0.05  # m, slack on top of max_speed * dt
-    gate_yaw: float = math.radians(20.0)  # rad, slack on top of max_yaw_rate * dt
+Positive = Annotated[float, Field(gt=0)]  # and finite: FrozenConfig refuses NaN and infinity
 
-    def __post_init__(self) -> None:
-        for name, value in vars(self).items():
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"filter setting {name} must be a positive number, got {value!r}")
+
+class FilterSettings(FrozenConfig):
+    position_noise: Positive = 0.002  # m, measurement standard deviation
+    yaw_noise: Positive = math.radians(0.5)  # rad
+    accel_noise: Positive = 1.0  # m/s^2, white-acceleration spectral density (sqrt)
+    yaw_accel_noise: Positive = 20.0  # rad/s^2; TurtleBot3 turn commands switch every 0.2 s
+    coast_timeout: Positive = 0.3  # s without an accepted measurement before the robot is reported lost
+    max_speed: Positive = 0.5  # m/s; TurtleBot3 Burger tops out at 0.22 m/s
+    max_yaw_rate: Positive = 6.0  # rad/s; Burger: 2.84 rad/s
+    gate_position: Positive = 0.05  # m, slack on top of max_speed * dt
+    gate_yaw: Positive = math.radians(20.0)  # rad, slack on top of max_yaw_rate * dt
 
 
 class ConstantVelocityFilter:
