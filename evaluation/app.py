@@ -1,38 +1,40 @@
 """The evaluation service's FastAPI app: sessions, trials, statistics and exports over HTTP.
 
-``app_factory(settings, runner=None)`` builds it. At creation it opens (and migrates) the database and
-marks trials that were running when the service last stopped as ``interrupted``, so create a runner idle
-and let the API start trials. OpenAPI docs at ``/docs``; the dashboard (``web/static``) at ``/``.
+``app_factory(settings, runner=None, store=None, make_runner=None, announce=None)`` builds it; building does
+no I/O. Its lifespan does the start-up: it opens (and migrates) the database unless given a store, marks
+trials that were running when the service last stopped as ``interrupted`` (so create a runner idle and let
+the API start trials), resolves the API token, creates the runner with ``make_runner(store, settings)`` (its
+Zenoh session) unless given one, then calls ``announce(store)``. On shutdown it closes the runner, and the
+store if it opened it. A start-up error is kept in ``app.state.startup_error`` for ``arena serve`` to report.
+
+Routers: one module per resource in :mod:`evaluation.api`, all under ``/api``; the dashboard (``web/static``)
+at ``/`` (:mod:`web.routes`). OpenAPI docs at ``/docs``.
 """
 
 from __future__ import annotations
 
 import logging
-import math
+from collections.abc import Callable
 from contextlib import asynccontextmanager
-from typing import Literal
 
-from fastapi import Depends, FastAPI, Request, status
+from fastapi import FastAPI, Request, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, RedirectResponse
-from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, Field
+from fastapi.responses import JSONResponse
 
 from domain import __version__
+from domain.json_safe import finite
 from domain.world import WorldError
-from evaluation import dashboard_api, runs_api
-from evaluation.api import results, sessions, trials
-from evaluation.api.deps import READ, errors
-from evaluation.api.strict import install_strict_openapi, reject_unknown_query
+from evaluation.api import health, live, results, runs, sessions, trials, worlds
+from evaluation.api.openapi import install_strict_openapi
+from evaluation.api.query import UNKNOWN_QUERY
 from evaluation.auth import ensure_token
 from evaluation.errors import Conflict, Invalid, NotFound
 from evaluation.runner_protocol import RunnerError, TrialRunner
 from evaluation.settings import Settings
 from evaluation.store import Store
-from web import routes as dashboard_routes
-from wire.subscriber import MALFORMED
+from web.routes import mount_dashboard
 
 log = logging.getLogger(__name__)
 
@@ -44,15 +46,8 @@ Requests that start a trial, move the robot or change stored data need `Authoriz
 ERROR_STATUS = {NotFound: status.HTTP_404_NOT_FOUND, Conflict: status.HTTP_409_CONFLICT,
                 RunnerError: status.HTTP_409_CONFLICT, Invalid: status.HTTP_422_UNPROCESSABLE_CONTENT,
                 WorldError: status.HTTP_422_UNPROCESSABLE_CONTENT}
-
-
-class Health(BaseModel):
-    status: Literal["ok"] = "ok"
-    version: str
-    database: str
-    runner: bool
-    running_trials: list[int]
-    malformed: dict[str, int] = Field(description="payloads rejected as malformed, per Zenoh key")
+ROUTERS = (sessions, trials, results, worlds, runs, live, health)  # modules of evaluation.api, under /api
+RunnerFactory = Callable[[Store, Settings], TrialRunner | None]
 
 
 def _error_handler(code: int):
@@ -62,63 +57,62 @@ def _error_handler(code: int):
     return handler
 
 
-def _json_safe(value: object) -> object:
-    """Echoed input may hold NaN or infinity, which JSON cannot carry: send those as text."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    return value
-
-
 async def _validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-    detail = _json_safe(jsonable_encoder(exc.errors()))
+    errors = exc.errors()
+    unknown = next((e for e in errors if e["type"] == UNKNOWN_QUERY), None)
+    if unknown is not None:  # one line naming them and the expected ones
+        return JSONResponse({"detail": unknown["msg"]}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
+    detail = finite(jsonable_encoder(errors), as_text=True)  # echoed NaN or inf input, sent as text
     return JSONResponse({"detail": detail}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
 
 
-def app_factory(settings: Settings, runner: TrialRunner | None = None, store: Store | None = None) -> FastAPI:
-    """The app over ``store`` (default: opened from ``settings.database_url``; closed with the app)."""
-    own_store = store is None
-    store = store or Store.open(settings.database_url)
-    interrupted = store.interrupt_running_trials()
-    if interrupted:
-        log.warning("marked trials %s interrupted: they were running when the service last stopped", interrupted)
-    token = settings.token or ensure_token(settings.token_path)
+def app_factory(settings: Settings | None = None, runner: TrialRunner | None = None, store: Store | None = None,
+                make_runner: RunnerFactory | None = None, announce: Callable[[Store], None] | None = None) -> FastAPI:
+    """The app over ``store`` (default: opened from ``settings.database_url`` at start-up, closed at shutdown)
+    with ``runner`` or the one ``make_runner`` creates at start-up (None: no runner); ``announce(store)`` is
+    called once start-up is done."""
+    if runner is not None and make_runner is not None:
+        raise ValueError("give a runner or a runner factory, not both")
+    settings = settings or Settings()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
-        yield
-        if runner is not None:
-            await run_in_threadpool(runner.close)
-        if own_store:
-            store.close()
+        opened = attached = None
+        try:
+            app.state.startup_error = None
+            if store is None:
+                opened = Store.open(settings.database_url)
+            app.state.store = the_store = store or opened
+            interrupted = the_store.interrupt_running_trials()
+            if interrupted:
+                log.warning("marked trials %s interrupted: they were running when the service last stopped",
+                            interrupted)
+            app.state.token = settings.token or ensure_token(settings.token_path)
+            app.state.runner = attached = runner if make_runner is None else make_runner(the_store, settings)
+            if announce is not None:
+                announce(the_store)
+        except BaseException as exc:
+            app.state.startup_error = exc
+            if make_runner is not None and attached is not None:
+                await run_in_threadpool(attached.close)
+            if opened is not None:
+                opened.close()
+            raise
+        try:
+            yield
+        finally:
+            if attached is not None:
+                await run_in_threadpool(attached.close)
+            if opened is not None:
+                opened.close()
 
-    app = FastAPI(title="arena evaluation service", version=__version__, description=DESCRIPTION, lifespan=lifespan,
-                  dependencies=[Depends(reject_unknown_query)])
+    app = FastAPI(title="arena evaluation service", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     install_strict_openapi(app)
-    app.state.settings, app.state.store, app.state.runner, app.state.token = settings, store, runner, token
+    app.state.settings = settings
     for exc_type, code in ERROR_STATUS.items():
         app.add_exception_handler(exc_type, _error_handler(code))
     app.add_exception_handler(RequestValidationError, _validation_error)
-    for module in (sessions, trials, results, dashboard_api, runs_api):
+    for module in ROUTERS:
         app.include_router(module.router, prefix="/api")
-    if getattr(runner, "router", None) is not None:
-        app.include_router(runner.router, prefix="/api")
-
-    @app.get("/api/health", tags=["service"], dependencies=READ, responses=errors(401))
-    def health() -> Health:
-        return Health(version=__version__, database=store.engine.dialect.name, runner=runner is not None,
-                      running_trials=[t.id for t in store.list_trials(state="running")],
-                      malformed=MALFORMED.snapshot())
-
-    if settings.static_dir is not None and settings.static_dir.is_dir():
-        app.include_router(dashboard_routes.router)  # the Plotly bundle, before the catch-all mount
-        app.mount("/", StaticFiles(directory=settings.static_dir, html=True), name="dashboard")
-    else:
-        @app.get("/", include_in_schema=False)
-        def index() -> RedirectResponse:
-            return RedirectResponse("/docs")
-
+    mount_dashboard(app, settings.static_dir)
     return app

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 from evaluation.runner_options import add_runner_args
@@ -27,35 +28,54 @@ def register(subparsers) -> None:
     p.set_defaults(func=serve)
 
 
-def _runner(args: argparse.Namespace, store, settings):
-    """The trial runner, or None with --no-runner."""
+def _runner_factory(args: argparse.Namespace):
+    """What creates the trial runner at start-up (its Zenoh session), or None with --no-runner. The runner's
+    and the wire's flags are checked here, before the service starts."""
     if args.no_runner:
         return None
     from evaluation.runner import create_runner
     from evaluation.runner_options import runner_config
     from wire.options import zenoh_options
 
-    return create_runner(store, zenoh_options(args), settings, runner_config(args))
+    options, config = zenoh_options(args), runner_config(args)
+    return lambda store, settings: create_runner(store, options, settings, config)
+
+
+class _StartupReported(logging.Filter):
+    """Drops uvicorn's copy of a start-up error: ``serve`` raises the error itself, which ``arena`` reports in
+    one line (``-vv``: with its traceback)."""
+
+    def __init__(self, app) -> None:
+        super().__init__()
+        self.app = app
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno < logging.ERROR or getattr(self.app.state, "startup_error", None) is None
 
 
 def serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from evaluation.app import app_factory
-    from evaluation.settings import Settings, default_data_dir
-    from evaluation.store import Store
+    from evaluation.settings import Settings
 
     if not 0 < args.port < 65536:
         raise ValueError(f"--port must be 1-65535, got {args.port}")
-    settings = Settings(data_dir=args.data_dir or default_data_dir(), db_url=args.db, token_file=args.token_file,
-                        worlds_dir=args.worlds_dir)
-    store = Store.open(settings.database_url)
-    try:
-        app = app_factory(settings, runner=_runner(args, store, settings), store=store)
+    given = {"data_dir": args.data_dir, "db_url": args.db, "token_file": args.token_file, "worlds_dir": args.worlds_dir}
+    settings = Settings(**{name: value for name, value in given.items() if value is not None})
+
+    def announce(store) -> None:
         print(f"arena serve: http://{args.host}:{args.port}/ (API docs at /docs), database "
-              f"{store.engine.url.render_as_string(hide_password=True)}",
-              flush=True)
-        uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning")).run()
+              f"{store.engine.url.render_as_string(hide_password=True)}", flush=True)
+
+    app = app_factory(settings, make_runner=_runner_factory(args), announce=announce)
+    server = uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning", lifespan="on"))
+    reported = _StartupReported(app)
+    logging.getLogger("uvicorn.error").addFilter(reported)
+    try:
+        server.run()
     finally:
-        store.close()
+        logging.getLogger("uvicorn.error").removeFilter(reported)
+    if getattr(app.state, "startup_error", None) is not None:
+        raise app.state.startup_error
     return 0

@@ -1,4 +1,5 @@
-"""Live streams for the dashboard: every robot's pose and trail, its trial, agent, tracker and scan, as SSE.
+"""Live streams for the dashboard: every robot's pose and trail, its trial, agent, tracker and scan, as SSE
+(the routes: :mod:`evaluation.api.live`).
 
 The runner feeds a :class:`LiveHub` from its Zenoh callbacks; the hub keeps only the latest value of each
 channel per robot, plus the running (or last) trial's trail. Each browser connection polls the hub at its
@@ -26,27 +27,14 @@ import secrets
 import threading
 from collections import deque
 from collections.abc import AsyncIterator
-from typing import Annotated, Any
+from typing import Any
 
-from fastapi import APIRouter, Header, HTTPException, Query, status
-from sse_starlette import EventSourceResponse, JSONServerSentEvent
+from sse_starlette import JSONServerSentEvent
 
-from evaluation.api.deps import READ, errors
+from domain.json_safe import finite
 from wire.codecs import Scan
-from wire.keys import check_namespace
 
 STATE_CHANNELS = ("trial", "pose", "agent", "tracker")  # sent in this order, trail replay after "trial"
-
-
-def finite(value: Any) -> Any:
-    """``value`` with every non-finite float replaced by None (JSON has no NaN or inf)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [finite(v) for v in value]
-    return value
 
 
 class _Robot:
@@ -112,7 +100,7 @@ class LiveHub:
 
     def scan(self, ns: str, scan: Scan) -> None:
         step = max(1, math.ceil(len(scan.ranges) / self.scan_beams))
-        ranges = [round(float(r), 3) if math.isfinite(r) else None for r in scan.ranges[::step]]
+        ranges = [finite(round(float(r), 3)) for r in scan.ranges[::step]]
         data = {"t": scan.t, "angle_min": scan.angle_min, "angle_increment": scan.angle_increment * step,
                 "ranges": ranges}
         with self._lock:
@@ -177,36 +165,3 @@ class LiveHub:
             replay = False
             await asyncio.sleep(period)
 
-
-def _namespaces(robot: list[str] | None) -> set[str] | None:
-    if not robot:
-        return None
-    try:
-        return {check_namespace(ns) for ns in robot}
-    except ValueError as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from None
-
-
-RobotFilter = Annotated[list[str] | None, Query(description="only these robot namespaces (repeatable; default all)")]
-Rate = Annotated[float | None, Query(gt=0, description="events per second per robot (default and most: the "
-                                                      "service's --live-rate, 15)")]
-WithScans = Annotated[bool, Query(description="also stream decimated laser scans")]
-LastEventId = Annotated[str | None, Header(max_length=64, description="resume after this event (replays the trail)")]
-
-
-def live_router(hub: LiveHub) -> APIRouter:
-    """``/live/stream`` (SSE) and ``/live/state`` (JSON) over ``hub``."""
-    router = APIRouter(prefix="/live", tags=["live"])
-
-    @router.get("/stream", dependencies=READ, response_class=EventSourceResponse, responses=errors(401, 422))
-    async def stream(robot: RobotFilter = None, rate: Rate = None, scan: WithScans = False,
-                     last_event_id: LastEventId = None) -> EventSourceResponse:
-        """Server-sent events of the robots' poses, trails, trials, agents and trackers (see the module doc)."""
-        return EventSourceResponse(hub.events(_namespaces(robot), rate or hub.max_rate, scan, last_event_id), ping=15)
-
-    @router.get("/state", dependencies=READ, responses=errors(401, 422))
-    def state(robot: RobotFilter = None) -> dict[str, Any]:
-        """The latest pose, trial, agent and tracker status (and scan) of every robot."""
-        return hub.state(_namespaces(robot))
-
-    return router

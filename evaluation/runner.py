@@ -28,7 +28,7 @@ from typing import Any
 import zenoh
 
 from domain.world import World
-from evaluation.live import LiveHub, live_router
+from evaluation.live import LiveHub
 from evaluation.models import Outcome
 from evaluation.outcomes import AGENT_GONE, NO_POSE, OPERATOR_ABORT, SERVICE_STOPPED, TRACKING_LOST, Ending
 from evaluation.robot_link import ResetError, RobotBus
@@ -55,7 +55,6 @@ class Runner:
                  worlds_dir: Path | None = None) -> None:
         self.store, self.session, self.config, self.worlds_dir = store, session, config or RunnerConfig(), worlds_dir
         self.hub = LiveHub(max_rate=self.config.live_rate)
-        self.router = live_router(self.hub)
         self.writer = TrialWriter(store, self.config.flush_interval)
         self._cond = threading.Condition()  # guards every RobotState; notified on each decisive pose
         self._robots: dict[str, RobotState] = {}

@@ -172,6 +172,17 @@ class OutcomeOverride(_Record):
     operator: Text(100) = ""
 
 
+class Health(BaseModel):
+    """``GET /api/health``."""
+
+    status: Literal["ok"] = "ok"
+    version: str
+    database: str = Field(description="the database backend: sqlite or postgresql")
+    runner: bool = Field(description="whether a trial runner is attached")
+    running_trials: list[int]
+    malformed: dict[str, int] = Field(description="payloads rejected as malformed, per Zenoh key")
+
+
 class Sample(NamedTuple):
     """A pose the runner records (``t`` in seconds since the UNIX epoch, the pose's stamp)."""
 

@@ -6,20 +6,20 @@ import csv
 import io
 import os
 import stat
+from contextlib import ExitStack
 
 import pytest
-from fastapi import APIRouter
 from fastapi.testclient import TestClient
 
-from domain.world import load_world
 from evaluation.app import app_factory
 from evaluation.auth import TokenFileError
 from evaluation.runner_protocol import RunnerError
 from evaluation.schemas import Pose, Sample, SessionOut, Slot, TrialOut
 from evaluation.settings import Settings
 from evaluation.store import Store
+from helpers import TOKEN
+from domain.world import load_world
 
-TOKEN = "test-token-0123456789abcdef"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 LOCAL = ("127.0.0.1", 40000)
 
@@ -29,8 +29,6 @@ class StoreRunner:
 
     def __init__(self, store: Store) -> None:
         self.store, self.calls, self.refuse = store, [], None
-        self.router = APIRouter()
-        self.router.add_api_route("/runner/ping", lambda: {"pong": True}, methods=["GET"])
 
     def start_trial(self, session: SessionOut, slot: Slot, operator: str) -> TrialOut:
         if self.refuse:
@@ -49,16 +47,19 @@ class StoreRunner:
         self.calls.append(("close",))
 
 
-@pytest.fixture
-def store(tmp_path):
-    s = Store.open(f"sqlite:///{tmp_path / 'arena.db'}")
-    yield s
-    s.close()
-
-
-def client(store: Store, tmp_path, runner=None, address=LOCAL, **settings) -> TestClient:
+def app(store: Store, tmp_path, runner=None, **settings):
     settings = Settings(data_dir=tmp_path, token=TOKEN, static_dir=None) if not settings else Settings(data_dir=tmp_path, **settings)
-    return TestClient(app_factory(settings, runner=runner, store=store), client=address)
+    return app_factory(settings, runner=runner, store=store)
+
+
+@pytest.fixture
+def client():
+    """Makes test clients of the app, each running the app's lifespan (its start-up) until the test ends."""
+    with ExitStack() as apps:
+        def make(store: Store, tmp_path, runner=None, address=LOCAL, **settings) -> TestClient:
+            return apps.enter_context(TestClient(app(store, tmp_path, runner, **settings), client=address))
+
+        yield make
 
 
 def create_session(c: TestClient, **fields) -> dict:
@@ -68,7 +69,7 @@ def create_session(c: TestClient, **fields) -> dict:
     return r.json()
 
 
-def test_token_is_generated_once_owner_only_and_reused(tmp_path, store, capsys):
+def test_token_is_generated_once_owner_only_and_reused(tmp_path, store, capsys, client):
     client(store, tmp_path, static_dir=None)
     path = tmp_path / "token"
     token = path.read_text().strip()
@@ -82,7 +83,7 @@ def test_token_is_generated_once_owner_only_and_reused(tmp_path, store, capsys):
         client(store, tmp_path, static_dir=None)
 
 
-def test_writes_need_the_token_and_reads_are_open_to_loopback_only(tmp_path, store):
+def test_writes_need_the_token_and_reads_are_open_to_loopback_only(tmp_path, store, client):
     local, remote = client(store, tmp_path), client(store, tmp_path, address=("192.168.1.20", 40000))
     body = {"name": "a", "world": "stage2", "algorithm": "dqn"}
     for headers in ({}, {"Authorization": "Bearer wrong-token-000000000000"}, {"Authorization": "Basic eDp5"}):
@@ -95,7 +96,7 @@ def test_writes_need_the_token_and_reads_are_open_to_loopback_only(tmp_path, sto
     assert remote.get("/api/sessions", headers=AUTH).status_code == 200
 
 
-def test_a_session_defaults_to_the_worlds_four_goals_four_times(tmp_path, store):
+def test_a_session_defaults_to_the_worlds_four_goals_four_times(tmp_path, store, client):
     session = create_session(client(store, tmp_path))
     goals = [[g["x"], g["y"]] for g in session["plan"]["goals"]]
     assert goals == load_world("stage2").evaluation_goals
@@ -112,13 +113,13 @@ def test_a_session_defaults_to_the_worlds_four_goals_four_times(tmp_path, store)
     ({"algorithm": "dqn ddqn"}, 422, "should match pattern"),
     ({"colour": "red"}, 422, "Extra inputs are not permitted"),
 ])
-def test_bad_session_input_is_a_422_saying_what_is_wrong(tmp_path, store, fields, status, message):
+def test_bad_session_input_is_a_422_saying_what_is_wrong(tmp_path, store, fields, status, message, client):
     body = {"name": "a", "world": "stage2", "algorithm": "dqn", **fields}
     r = client(store, tmp_path).post("/api/sessions", json=body, headers=AUTH)
     assert r.status_code == status and message in r.text
 
 
-def test_non_finite_goals_and_unknown_ids_are_refused(tmp_path, store):
+def test_non_finite_goals_and_unknown_ids_are_refused(tmp_path, store, client):
     c = client(store, tmp_path)
     r = c.post("/api/sessions", content='{"name": "a", "world": "stage2", "algorithm": "dqn", "goals": [{"x": NaN, "y": 0}]}',
                headers={**AUTH, "Content-Type": "application/json"})
@@ -127,14 +128,17 @@ def test_non_finite_goals_and_unknown_ids_are_refused(tmp_path, store):
     assert c.get("/api/sessions/99999999999").status_code == 422
 
 
-def test_unknown_query_parameters_are_refused_not_ignored(tmp_path, store):
+def test_unknown_query_parameters_are_refused_not_ignored(tmp_path, store, client):
     c = client(store, tmp_path)
     r = c.get("/api/trials", params={"algoritm": "dqn"})
     assert r.status_code == 422 and "unknown query parameter(s) 'algoritm'; expected: algorithm," in r.json()["detail"]
     assert c.get("/api/trials", params={"algorithm": "dqn"}).status_code == 200
+    r = c.get("/api/health", params={"verbose": "1"})  # a route without query parameters
+    assert r.status_code == 422 and r.json()["detail"] == "unknown query parameter(s) 'verbose'; expected: none"
+    assert c.post("/api/sessions?dry_run=1", json={}, headers=AUTH).status_code == 422
 
 
-def test_the_openapi_schema_documents_json_errors_and_no_null_query_values(tmp_path, store):
+def test_the_openapi_schema_documents_json_errors_and_no_null_query_values(tmp_path, store, client):
     spec = client(store, tmp_path).get("/openapi.json").json()
     csv_401 = spec["paths"]["/api/export/trials.csv"]["get"]["responses"]["401"]["content"]
     assert list(csv_401) == ["application/json"]
@@ -142,7 +146,7 @@ def test_the_openapi_schema_documents_json_errors_and_no_null_query_values(tmp_p
     assert session_id["schema"]["type"] == "integer" and "anyOf" not in session_id["schema"]
 
 
-def test_start_and_abort_without_a_runner_are_409(tmp_path, store):
+def test_start_and_abort_without_a_runner_are_409(tmp_path, store, client):
     c = client(store, tmp_path)
     session = create_session(c)
     r = c.post(f"/api/sessions/{session['id']}/trials", headers=AUTH)
@@ -150,11 +154,14 @@ def test_start_and_abort_without_a_runner_are_409(tmp_path, store):
     trial = store.create_trial(session["id"], Slot(goal_index=0, repetition=0), Pose(x=0, y=0))
     assert c.post(f"/api/trials/{trial.id}/abort", json={}, headers=AUTH).status_code == 409
     assert c.get("/api/health").json()["running_trials"] == [trial.id]
+    for live in ("/api/live/state", "/api/live/stream"):  # mounted, saying why there is nothing
+        r = c.get(live)
+        assert r.status_code == 503 and "no trial runner is attached" in r.json()["detail"]
 
 
 def test_the_runner_plugs_in_for_start_abort_and_confirm(tmp_path, store):
     runner = StoreRunner(store)
-    with client(store, tmp_path, runner=runner) as c:
+    with TestClient(app(store, tmp_path, runner), client=LOCAL) as c:
         session = create_session(c)
         sid = session["id"]
         first = c.post(f"/api/sessions/{sid}/trials", json={"operator": "ana"}, headers=AUTH)
@@ -174,13 +181,14 @@ def test_the_runner_plugs_in_for_start_abort_and_confirm(tmp_path, store):
         assert refused.status_code == 409 and refused.json()["detail"] == "the tracker does not see the robot"
         event = c.post(f"/api/sessions/{sid}/confirm-start", json={"operator": "bo", "note": "re-placed"}, headers=AUTH)
         assert event.status_code == 201 and event.json()["kind"] == "robot_at_start"
-        assert c.get("/api/runner/ping").json() == {"pong": True}
+        no_hub = c.get("/api/live/state")
+        assert no_hub.status_code == 503 and "no live data" in no_hub.json()["detail"]  # a runner without a hub
         kinds = [(e["kind"], e["actor"]) for e in c.get(f"/api/sessions/{sid}/events").json()]
         assert ("abort_requested", "ana") in kinds and ("robot_at_start", "bo") in kinds
     assert runner.calls[-1] == ("close",)  # the app closes its runner on shutdown
 
 
-def test_override_via_the_api_keeps_the_automatic_decision(tmp_path, store):
+def test_override_via_the_api_keeps_the_automatic_decision(tmp_path, store, client):
     c = client(store, tmp_path)
     session = create_session(c)
     trial = store.create_trial(session["id"], Slot(goal_index=0, repetition=0), Pose(x=0, y=0))
@@ -203,7 +211,7 @@ def finished_trials(store: Store, session_id: int, outcomes: list[str]) -> list[
     return done
 
 
-def test_statistics_in_every_format(tmp_path, store):
+def test_statistics_in_every_format(tmp_path, store, client):
     c = client(store, tmp_path)
     dqn, ddqn = create_session(c), create_session(c, algorithm="ddqn", robot_namespace="tb3_2")
     finished_trials(store, dqn["id"], ["success", "success", "collision", "timeout"])
@@ -220,7 +228,7 @@ def test_statistics_in_every_format(tmp_path, store):
     assert r"\toprule" in c.get("/api/stats/table.tex").text
 
 
-def test_exports_as_csv_and_json(tmp_path, store):
+def test_exports_as_csv_and_json(tmp_path, store, client):
     c = client(store, tmp_path)
     session = create_session(c, model_id="ddqn-stage2-ep900", model_hash="sha256:ab12")
     trials = finished_trials(store, session["id"], ["success", "collision"])
@@ -234,7 +242,7 @@ def test_exports_as_csv_and_json(tmp_path, store):
     assert len(one["samples"]) == 5 and one["session"]["id"] == session["id"]
 
 
-def test_dashboard_is_served_at_the_root_when_present(tmp_path, store):
+def test_dashboard_is_served_at_the_root_when_present(tmp_path, store, client):
     static = tmp_path / "static"
     static.mkdir()
     (static / "index.html").write_text("<h1>arena dashboard</h1>")

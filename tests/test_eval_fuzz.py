@@ -41,7 +41,9 @@ def api_schema(tmp_path_factory):
     store.close()
 
 
-schema = schemathesis.pytest.from_fixture("api_schema")
+# The live routes are left out: this app has no runner, so they answer 503 by design (test_eval_api), and with
+# one the SSE stream never ends (test_eval_live reads it).
+schema = schemathesis.pytest.from_fixture("api_schema").exclude(path_regex="^/api/live/")
 
 
 @schema.parametrize()

@@ -14,16 +14,12 @@ from rosbags.typesys import get_types_from_msg
 from evaluation.app import app_factory
 from evaluation.schemas import Message, Plan, Point, Pose, Sample, SessionCreate, Slot
 from evaluation.settings import Settings
-from evaluation.store import Store
 from wire.codecs import decode_pose_stamped, decode_scan, decode_twist, encode_scan, encode_twist, typestore
-
-TOKEN = "test-token-0123456789abcdef"
 
 
 @pytest.fixture
-def recorded(tmp_path):
+def recorded(store, token, tmp_path):
     """A finished trial of robot tb3_1 with poses from two sources and a logged scan and cmd_vel."""
-    store = Store.open(f"sqlite:///{tmp_path / 'arena.db'}")
     session = store.create_session(SessionCreate(name="s", world="stage2", algorithm="ddqn", robot_namespace="tb3_1"),
                                    Plan(goals=[Point(x=1.5, y=-1.5)], trials_per_goal=1))
     trial = store.create_trial(session.id, Slot(goal_index=0, repetition=0), Pose(x=0, y=0),
@@ -34,11 +30,11 @@ def recorded(tmp_path):
     store.append_messages(trial.id, [Message(1000.2, "scan", "sensor_msgs/msg/LaserScan", encode_scan(ranges, 1000.2)),
                                      Message(1000.3, "cmd_vel", "geometry_msgs/msg/Twist", encode_twist(0.15, 0.75))])
     store.finish_trial(trial.id, "success")
-    app = app_factory(Settings(data_dir=tmp_path, token=TOKEN, static_dir=None), store=store)
-    body = TestClient(app, client=("127.0.0.1", 1)).get(f"/api/trials/{trial.id}/export.mcap")
+    app = app_factory(Settings(data_dir=tmp_path, token=token, static_dir=None), store=store)
+    with TestClient(app, client=("127.0.0.1", 1)) as c:
+        body = c.get(f"/api/trials/{trial.id}/export.mcap")
     assert body.status_code == 200 and f"trial-{trial.id}.mcap" in body.headers["content-disposition"]
     yield make_reader(io.BytesIO(body.content)), ranges
-    store.close()
 
 
 def test_mcap_has_ros2_schemas_with_full_definitions(recorded):

@@ -6,31 +6,31 @@ from __future__ import annotations
 import csv
 import io
 import json
+from contextlib import ExitStack
 
 import pytest
 from fastapi.testclient import TestClient
 
 from agent.metrics import EpisodeRecord, MetricsLog
 from evaluation.app import app_factory
-from evaluation.runs_api import RUNS_ENV
 from evaluation.schemas import Plan, Point, Pose, Sample, SessionCreate, Slot
-from evaluation.settings import Settings
+from evaluation.settings import RUNS_ENV, Settings
 from evaluation.store import Store
+from helpers import TOKEN
 from web.routes import plotly_bundle
 
-TOKEN = "web-test-token-0123456789"
 LOCAL, REMOTE = ("127.0.0.1", 40000), ("192.0.2.7", 40000)
 
 
 @pytest.fixture
-def store(tmp_path):
-    s = Store.open(f"sqlite:///{tmp_path / 'arena.db'}")
-    yield s
-    s.close()
+def client():
+    """Makes test clients of the app, each running the app's lifespan (its start-up) until the test ends."""
+    with ExitStack() as apps:
+        def make(store: Store, tmp_path, address=LOCAL) -> TestClient:
+            app = app_factory(Settings(data_dir=tmp_path, token=TOKEN), store=store)
+            return apps.enter_context(TestClient(app, client=address))
 
-
-def client(store: Store, tmp_path, address=LOCAL) -> TestClient:
-    return TestClient(app_factory(Settings(data_dir=tmp_path, token=TOKEN), store=store), client=address)
+        yield make
 
 
 def write_run(folder, episodes: int = 5, algo: str = "ddqn") -> None:
@@ -42,7 +42,7 @@ def write_run(folder, episodes: int = 5, algo: str = "ddqn") -> None:
     log.close()
 
 
-def test_dashboard_and_the_wheels_plotly_bundle_are_served(store, tmp_path):
+def test_dashboard_and_the_wheels_plotly_bundle_are_served(store, tmp_path, client):
     c = client(store, tmp_path)
     index = c.get("/")
     assert index.status_code == 200 and '<script type="module" src="js/main.js"></script>' in index.text
@@ -53,7 +53,7 @@ def test_dashboard_and_the_wheels_plotly_bundle_are_served(store, tmp_path):
     assert c.get("/api/health").status_code == 200, "the static mount must not shadow the API"
 
 
-def test_world_geometry_is_served_by_name_only(store, tmp_path):
+def test_world_geometry_is_served_by_name_only(store, tmp_path, client):
     c = client(store, tmp_path)
     assert {"stage1", "stage2", "stage3", "stage4"} <= set(c.get("/api/worlds").json())
     world = c.get("/api/worlds/stage2").json()
@@ -64,7 +64,7 @@ def test_world_geometry_is_served_by_name_only(store, tmp_path):
     assert client(store, tmp_path, REMOTE).get("/api/worlds/stage1").status_code == 401
 
 
-def test_trajectory_csv_holds_every_stored_pose(store, tmp_path):
+def test_trajectory_csv_holds_every_stored_pose(store, tmp_path, client):
     session = store.create_session(SessionCreate(name="s", world="stage1", algorithm="dqn"),
                                    Plan(goals=[Point(x=1.0, y=0.0)], trials_per_goal=1))
     trial = store.create_trial(session.id, Slot(goal_index=0, repetition=0), Pose(x=0.0, y=0.0))
@@ -80,7 +80,7 @@ def test_trajectory_csv_holds_every_stored_pose(store, tmp_path):
     assert c.get("/api/trials/999/trajectory.csv").status_code == 404
 
 
-def test_training_runs_are_listed_and_read_inside_the_runs_folder_only(store, tmp_path, monkeypatch):
+def test_training_runs_are_listed_and_read_inside_the_runs_folder_only(store, tmp_path, monkeypatch, client):
     runs = tmp_path / "runs"
     write_run(runs / "stage2" / "ddqn-seed3", episodes=5)
     write_run(runs / "dqn-a", episodes=2, algo="dqn")
@@ -109,6 +109,6 @@ def test_training_runs_are_listed_and_read_inside_the_runs_folder_only(store, tm
     assert client(store, tmp_path, REMOTE).get("/api/runs").status_code == 401
 
 
-def test_no_runs_folder_means_no_runs(store, tmp_path, monkeypatch):
+def test_no_runs_folder_means_no_runs(store, tmp_path, monkeypatch, client):
     monkeypatch.setenv(RUNS_ENV, str(tmp_path / "missing"))
     assert client(store, tmp_path).get("/api/runs").json() == []

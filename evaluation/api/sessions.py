@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Body, HTTPException, Request, status
+from fastapi import APIRouter, Body, HTTPException, Query, status
 
-from evaluation.api.deps import (READ, WRITE, AlgorithmFilter, Limit, Offset, RunnerDep, SessionId, StoreDep,
-                                 WorldFilter, errors)
+from evaluation.api.deps import (READ, READ_NO_QUERY, WRITE, OptionalRunnerDep, RunnerDep, SessionId, SettingsDep,
+                                 StoreDep, errors)
+from evaluation.api.query import Page, SessionQuery
 from evaluation.schemas import EventOut, OperatorAction, SessionCreate, SessionOut, Slot, TrialOut, TrialStart
 from evaluation.worlds import resolve_plan
 
@@ -15,33 +16,32 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, dependencies=WRITE, responses=errors(401, 422))
-def create_session(spec: SessionCreate, store: StoreDep, request: Request) -> SessionOut:
+def create_session(spec: SessionCreate, store: StoreDep, settings: SettingsDep) -> SessionOut:
     """A new evaluation session; its plan defaults to the world's evaluation goals x 4 trials each."""
-    plan = resolve_plan(spec, request.app.state.settings.worlds_dir)
+    plan = resolve_plan(spec, settings.worlds_dir)
     return store.create_session(spec, plan)
 
 
 @router.get("", dependencies=READ, responses=errors(401, 422))
-def list_sessions(store: StoreDep, world: WorldFilter = None, algorithm: AlgorithmFilter = None,
-                  limit: Limit = 1000, offset: Offset = 0) -> list[SessionOut]:
-    return store.list_sessions(world=world, algorithm=algorithm, limit=limit, offset=offset)
+def list_sessions(store: StoreDep, query: Annotated[SessionQuery, Query()]) -> list[SessionOut]:
+    return store.list_sessions(**query.model_dump())
 
 
-@router.get("/{session_id}", dependencies=READ, responses=errors(401, 404, 422))
+@router.get("/{session_id}", dependencies=READ_NO_QUERY, responses=errors(401, 404, 422))
 def get_session(session_id: SessionId, store: StoreDep) -> SessionOut:
     return store.get_session(session_id)
 
 
-@router.get("/{session_id}/trials", dependencies=READ, responses=errors(401, 404, 422))
+@router.get("/{session_id}/trials", dependencies=READ_NO_QUERY, responses=errors(401, 404, 422))
 def session_trials(session_id: SessionId, store: StoreDep) -> list[TrialOut]:
     store.get_session(session_id)
     return store.list_trials(session_id=session_id)
 
 
 @router.get("/{session_id}/events", dependencies=READ, responses=errors(401, 404, 422))
-def session_events(session_id: SessionId, store: StoreDep, limit: Limit = 1000, offset: Offset = 0) -> list[EventOut]:
+def session_events(session_id: SessionId, store: StoreDep, page: Annotated[Page, Query()]) -> list[EventOut]:
     store.get_session(session_id)
-    return store.events(session_id=session_id, limit=limit, offset=offset)
+    return store.events(session_id=session_id, limit=page.limit, offset=page.offset)
 
 
 @router.post("/{session_id}/trials", status_code=status.HTTP_201_CREATED, dependencies=WRITE,
@@ -69,10 +69,10 @@ def start_trial(session_id: SessionId, store: StoreDep, runner: RunnerDep,
 
 @router.post("/{session_id}/confirm-start", status_code=status.HTTP_201_CREATED, dependencies=WRITE,
              responses=errors(401, 404, 409, 422))
-def confirm_at_start(session_id: SessionId, action: OperatorAction, store: StoreDep, request: Request) -> EventOut:
+def confirm_at_start(session_id: SessionId, action: OperatorAction, store: StoreDep,
+                     runner: OptionalRunnerDep) -> EventOut:
     """The operator confirms the robot is back at the start pose (logged; passed to the runner if any)."""
     session = store.get_session(session_id)
-    runner = request.app.state.runner
     if runner is not None:
         runner.confirm_at_start(session, action.operator)
     return store.add_event("robot_at_start", action.operator, session_id=session_id, detail={"note": action.note})

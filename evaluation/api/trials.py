@@ -1,22 +1,24 @@
-"""Trials: query and read; trajectory and event log; abort a running trial; override an outcome."""
+"""Trials: query and read; trajectory (JSON and CSV) and event log; abort a running trial; override an outcome;
+per-trial exports (JSON, MCAP)."""
 
 from __future__ import annotations
 
+import csv
 import io
-from typing import Annotated, Literal
+from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Response, status
 
-from evaluation.api.deps import (READ, WRITE, AlgorithmFilter, Limit, Offset, RunnerDep, SessionFilter, StoreDep,
-                                 TrialId, WorldFilter, errors)
+from evaluation.api.deps import READ, READ_NO_QUERY, WRITE, RunnerDep, StoreDep, TrialId, errors
+from evaluation.api.query import TrajectoryQuery, TrialQuery
+from evaluation.api.results import CSVResponse
 from evaluation.exports import TrialExport
 from evaluation.mcap_export import write_trial_mcap
-from evaluation.models import Outcome
 from evaluation.schemas import AbortRequest, EventOut, OutcomeOverride, SampleOut, TrialOut
 from evaluation.store import now
 
 router = APIRouter(prefix="/trials", tags=["trials"])
-Source = Annotated[str | None, Query(min_length=1, max_length=32, description="only samples of this source")]
+TRAJECTORY_COLUMNS = ["trial_id", "t", "x", "y", "yaw", "source"]
 
 
 class MCAPResponse(Response):
@@ -24,26 +26,35 @@ class MCAPResponse(Response):
 
 
 @router.get("", dependencies=READ, responses=errors(401, 422))
-def list_trials(store: StoreDep, session_id: SessionFilter = None, world: WorldFilter = None,
-                algorithm: AlgorithmFilter = None, outcome: Outcome | None = None,
-                state: Literal["running", "finished"] | None = None, limit: Limit = 1000,
-                offset: Offset = 0) -> list[TrialOut]:
+def list_trials(store: StoreDep, query: Annotated[TrialQuery, Query()]) -> list[TrialOut]:
     """Trials filtered by session, world, algorithm, outcome or state, oldest first."""
-    return store.list_trials(session_id=session_id, world=world, algorithm=algorithm, outcome=outcome, state=state,
-                             limit=limit, offset=offset)
+    return store.list_trials(**query.model_dump())
 
 
-@router.get("/{trial_id}", dependencies=READ, responses=errors(401, 404, 422))
+@router.get("/{trial_id}", dependencies=READ_NO_QUERY, responses=errors(401, 404, 422))
 def get_trial(trial_id: TrialId, store: StoreDep) -> TrialOut:
     return store.get_trial(trial_id)
 
 
 @router.get("/{trial_id}/trajectory", dependencies=READ, responses=errors(401, 404, 422))
-def trajectory(trial_id: TrialId, store: StoreDep, source: Source = None) -> list[SampleOut]:
-    return store.trajectory(trial_id, source)
+def trajectory(trial_id: TrialId, store: StoreDep, query: Annotated[TrajectoryQuery, Query()]) -> list[SampleOut]:
+    return store.trajectory(trial_id, query.source)
 
 
-@router.get("/{trial_id}/events", dependencies=READ, responses=errors(401, 404, 422))
+@router.get("/{trial_id}/trajectory.csv", response_class=CSVResponse, dependencies=READ_NO_QUERY,
+            responses=errors(401, 404, 422))
+def trajectory_csv(trial_id: TrialId, store: StoreDep) -> CSVResponse:
+    """The trial's recorded poses, one row each (``t`` in seconds since the UNIX epoch, metres, radians)."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(TRAJECTORY_COLUMNS)
+    for s in store.trajectory(trial_id):
+        writer.writerow([trial_id, s.t, s.x, s.y, s.yaw, s.source])
+    return CSVResponse(out.getvalue(),
+                       headers={"Content-Disposition": f'attachment; filename="trial-{trial_id}-trajectory.csv"'})
+
+
+@router.get("/{trial_id}/events", dependencies=READ_NO_QUERY, responses=errors(401, 404, 422))
 def trial_events(trial_id: TrialId, store: StoreDep) -> list[EventOut]:
     store.get_trial(trial_id)
     return store.events(trial_id=trial_id)
@@ -67,7 +78,7 @@ def override_outcome(trial_id: TrialId, change: OutcomeOverride, store: StoreDep
     return store.override_outcome(trial_id, change.outcome, change.reason, change.operator)
 
 
-@router.get("/{trial_id}/export.json", dependencies=READ, responses=errors(401, 404, 422))
+@router.get("/{trial_id}/export.json", dependencies=READ_NO_QUERY, responses=errors(401, 404, 422))
 def export_trial_json(trial_id: TrialId, store: StoreDep) -> TrialExport:
     """The trial with its session, trajectory and event log."""
     trial = store.get_trial(trial_id)
@@ -75,7 +86,7 @@ def export_trial_json(trial_id: TrialId, store: StoreDep) -> TrialExport:
                        samples=store.trajectory(trial_id), events=store.events(trial_id=trial_id))
 
 
-@router.get("/{trial_id}/export.mcap", response_class=MCAPResponse, dependencies=READ,
+@router.get("/{trial_id}/export.mcap", response_class=MCAPResponse, dependencies=READ_NO_QUERY,
             responses={200: {"description": "MCAP file (ROS 2 messages, opens in Foxglove)"}, **errors(401, 404, 422)})
 def export_trial_mcap(trial_id: TrialId, store: StoreDep) -> MCAPResponse:
     """Pose, scan, cmd_vel and goal of the trial as ROS 2 messages in an MCAP file."""

@@ -28,7 +28,7 @@ export function openStream(url, { onEvent, onState }) {
     if (lastId) headers["Last-Event-ID"] = lastId;
     const response = await fetch(url, { headers, cache: "no-store", signal: controller.signal });
     if (response.status === 401) throw new Error("needs the API token");
-    if (response.status === 404) throw new Error("this service runs without a trial runner, so no live data");
+    if (response.status === 503) throw new Error("this service runs without a trial runner, so no live data");
     if (!response.ok) throw new Error(`HTTP ${response.status}`);
     failures = 0;
     onState("open");

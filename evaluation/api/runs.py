@@ -1,8 +1,8 @@
 """Training runs, read-only, for the dashboard's training curves (the paper's Fig. 4: reward and success
 per episode).
 
-A run is a directory inside the runs folder (``ARENA_RUNS_DIR``, default ``./runs``, where ``arena train``
-writes) holding ``episodes.csv`` (see :mod:`agent.metrics`) and usually ``config.json`` (the
+A run is a directory inside the runs folder (``Settings.runs_dir``: ``ARENA_RUNS_DIR``, default ``./runs``,
+where ``arena train`` writes) holding ``episodes.csv`` (see :mod:`agent.metrics`) and usually ``config.json`` (the
 ``TrainConfig``). Runs are found up to three levels deep and named by their path relative to the folder;
 only names the scan found are served, so no request can read a file outside the folder.
 """
@@ -10,7 +10,6 @@ only names the scan found are served, so no request can read a file outside the 
 from __future__ import annotations
 
 import json
-import os
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -19,9 +18,8 @@ from pydantic import BaseModel, Field
 
 from agent.metrics import read_metrics
 from agent.run_files import CONFIG, METRICS
-from evaluation.api.deps import READ, errors
+from evaluation.api.deps import READ_NO_QUERY, SettingsDep, errors
 
-RUNS_ENV = "ARENA_RUNS_DIR"
 PATTERNS = [f"*/{METRICS}", f"*/*/{METRICS}", f"*/*/*/{METRICS}"]
 
 router = APIRouter(prefix="/runs", tags=["training runs"])
@@ -49,11 +47,6 @@ class EpisodesOut(BaseModel):
     epsilon: list[float]
 
 
-def runs_root() -> Path:
-    """The runs folder; it is scanned on every request, so runs started after the service show up."""
-    return Path(os.environ.get(RUNS_ENV, "runs")).expanduser()
-
-
 def _config(run_dir: Path) -> dict:
     try:
         data = json.loads((run_dir / CONFIG).read_text())
@@ -78,7 +71,8 @@ def _describe(root: Path, metrics: Path) -> RunOut:
 
 
 def scan_runs(root: Path) -> dict[str, tuple[Path, RunOut]]:
-    """Run name -> (its episodes.csv, its description), for every run inside ``root``."""
+    """Run name -> (its episodes.csv, its description), for every run inside ``root``; scanned on every
+    request, so runs started after the service show up."""
     if not root.is_dir():
         return {}
     real_root = root.resolve()
@@ -95,18 +89,18 @@ def scan_runs(root: Path) -> dict[str, tuple[Path, RunOut]]:
     return found
 
 
-@router.get("", dependencies=READ, responses=errors(401))
-def list_runs() -> list[RunOut]:
+@router.get("", dependencies=READ_NO_QUERY, responses=errors(401, 422))
+def list_runs(settings: SettingsDep) -> list[RunOut]:
     """Every training run under the runs folder (``ARENA_RUNS_DIR``, default ./runs), by name."""
-    return [run for _, run in sorted(scan_runs(runs_root()).values(), key=lambda item: item[1].name)]
+    return [run for _, run in sorted(scan_runs(settings.runs_dir).values(), key=lambda item: item[1].name)]
 
 
-@router.get("/{name:path}/episodes", dependencies=READ, responses=errors(401, 404, 422))
-def run_episodes(name: str) -> EpisodesOut:
+@router.get("/{name:path}/episodes", dependencies=READ_NO_QUERY, responses=errors(401, 404, 422))
+def run_episodes(name: str, settings: SettingsDep) -> EpisodesOut:
     """A run's episodes: reward, outcome, steps and exploration rate per episode."""
-    found = scan_runs(runs_root()).get(name)
+    found = scan_runs(settings.runs_dir).get(name)
     if found is None:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no training run {name!r} under {runs_root()}")
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"no training run {name!r} under {settings.runs_dir}")
     metrics, run = found
     try:
         records = read_metrics(metrics)

@@ -1,30 +1,14 @@
-"""API-wide strictness: unknown query parameters are refused, and the OpenAPI schema says what is sent.
-
-A typo such as ``?algoritm=dqn`` would otherwise return unfiltered data without a word. The schema fixes:
-error bodies are JSON on every route (FastAPI would list them under a CSV or MCAP route's own media
-type), and an optional query parameter is absent or a value, never ``null`` (a query string has none).
+"""The OpenAPI schema says what is sent: error bodies are JSON on every route (FastAPI would list them under a
+CSV or MCAP route's own media type), and an optional query parameter is absent or a value, never ``null`` (a
+query string has none). Unknown query parameters are refused by the query models (:mod:`evaluation.api.query`).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from fastapi import FastAPI, HTTPException, Request, status
-from fastapi.dependencies.utils import get_flat_dependant
+from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
-
-
-def reject_unknown_query(request: Request) -> None:
-    route = request.scope.get("route")
-    dependant = getattr(route, "dependant", None)
-    if dependant is None:
-        return
-    known = {p.alias for p in get_flat_dependant(dependant).query_params}
-    unknown = sorted(set(request.query_params) - known)
-    if unknown:
-        expected = ", ".join(sorted(known)) or "none"
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT,
-                            detail=f"unknown query parameter(s) {', '.join(map(repr, unknown))}; expected: {expected}")
 
 
 def _tidy(schema: dict[str, Any]) -> dict[str, Any]:
