@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from arena.pipeline import Pipeline, format_row
+from arena.pipeline import Pipeline
 
 
 def add_pipeline_args(p: argparse.ArgumentParser, data_dir: str = "data/demo") -> None:
@@ -43,6 +43,13 @@ def zenoh_flags(args) -> list[str]:
     return [flag for ep in args.connect for flag in ("--connect", ep)]
 
 
+def stats_table(rows: list[dict], title: str) -> str:
+    """Rows of the service's ``/api/stats`` as Table-I text (``domain.stats.format_table``)."""
+    from domain.stats import TableRow, format_table
+
+    return format_table([(f"{r['world']} {r['algorithm'].upper()}", TableRow.from_dict(r)) for r in rows], title=title)
+
+
 def run_demo(args: argparse.Namespace) -> int:
     from wire.lifecycle import Shutdown
 
@@ -60,12 +67,10 @@ def run_demo(args: argparse.Namespace) -> int:
         session = pipe.run_session(name=f"demo {args.algo} {Path(args.world).stem}", world=args.world,
                                    algorithm=args.algo, model=model, trials_per_goal=args.trials,
                                    progress=lambda d, n: print(f"==> trials done: {d}/{n}", flush=True), stop=shutdown)
-        stats = pipe.stats(session["id"])
-        print("\nTable I (this session):", flush=True)
-        for row in stats["rows"]:
-            print("  " + format_row(row))
-        print(f"\nTrials, trajectories and downloads: {url}  (session {session['id']})")
-        print(f"Table as CSV / LaTeX: {url}api/stats/table.csv?session_id={session['id']}  .../table.tex", flush=True)
+        stats = pipe.stats(session.id)
+        print("\n" + stats_table(stats["rows"], "Table I (this session):"), flush=True)
+        print(f"\nTrials, trajectories and downloads: {url}  (session {session.id})")
+        print(f"Table as CSV / LaTeX: {url}api/stats/table.csv?session_id={session.id}  .../table.tex", flush=True)
         if args.exit:
             return 0
         print("Serving until Ctrl-C.", flush=True)

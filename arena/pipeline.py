@@ -7,55 +7,15 @@ what runs in a lab, minus the robot's and the camera's physics.
 
 from __future__ import annotations
 
-import json
 import sys
 import time
-import urllib.error
-import urllib.request
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from arena.processes import Child, ProcessGroup, arena_argv
-
-
-@dataclass
-class Api:
-    """A small client of the evaluation service's HTTP API (stdlib only)."""
-
-    base: str
-    token: str = ""
-
-    def request(self, method: str, path: str, body: Any = None, timeout: float = 10.0) -> Any:
-        data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(self.base + path, data=data, method=method)
-        req.add_header("Content-Type", "application/json")
-        if self.token:
-            req.add_header("Authorization", f"Bearer {self.token}")
-        try:
-            with urllib.request.urlopen(req, timeout=timeout) as resp:
-                raw = resp.read()
-        except urllib.error.HTTPError as exc:
-            raise RuntimeError(f"{method} {path}: HTTP {exc.code}: {exc.read().decode(errors='replace')}") from None
-        return json.loads(raw) if raw and raw[:1] in b"[{" else raw.decode()
-
-    def get(self, path: str) -> Any:
-        return self.request("GET", path)
-
-    def post(self, path: str, body: Any = None) -> Any:
-        return self.request("POST", path, body if body is not None else {})
-
-    def wait_up(self, timeout: float = 60.0) -> None:
-        deadline = time.monotonic() + timeout
-        while True:
-            try:
-                self.get("/api/sessions?limit=1")
-                return
-            except (OSError, RuntimeError):
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"the evaluation service at {self.base} did not answer within {timeout:.0f} s")
-                time.sleep(0.3)
+from evaluation.client import ApiError, EvaluationClient
+from evaluation.schemas import SessionCreate, SessionOut
 
 
 @dataclass(frozen=True)
@@ -80,14 +40,14 @@ class Pipeline:
     zenoh: list[str] = field(default_factory=list)
     echo: bool = False
     group: ProcessGroup = field(init=False)
-    api: Api = field(init=False)
+    api: EvaluationClient = field(init=False)
     live: dict[str, Child] = field(default_factory=dict, init=False)  # parts that must stay up
 
     def __post_init__(self) -> None:
         self.data_dir.mkdir(parents=True, exist_ok=True)
         # One simulated clock for every simulator process (robots and camera), whenever each starts.
         self.group = ProcessGroup(echo=sys.stdout if self.echo else None, env={"ARENA_SIM_EPOCH": f"{time.time():.6f}"})
-        self.api = Api(f"http://127.0.0.1:{self.port}")
+        self.api = EvaluationClient(f"http://127.0.0.1:{self.port}")
 
     def _start(self, name: str, *args: str, ready: str, timeout: float = 90.0) -> Child:
         child = self.group.start(name, arena_argv(*args, *self.zenoh))
@@ -162,27 +122,27 @@ class Pipeline:
         return self._start(name, "agent", "run", "--model", model, "--namespace", ns, "--pose", pose, ready="ready")
 
     def run_session(self, *, name: str, world: str, algorithm: str, model: str, trials_per_goal: int,
-                    progress=None, timeout_per_trial: float = 150.0, stop=None) -> dict:
+                    progress=None, timeout_per_trial: float = 150.0, stop=None) -> SessionOut:
         """Create a session of the paper's protocol, run it unattended, return the finished session.
 
         ``stop`` (an object with ``requested``, e.g. :class:`wire.lifecycle.Shutdown`) ends the wait early
         with :class:`KeyboardInterrupt`, so Ctrl-C or SIGTERM during a session shuts everything down."""
-        session = self.api.post("/api/sessions", {
-            "name": name, "world": world, "algorithm": algorithm, "model_id": model,
-            "robot_namespace": self.namespace, "operator": "arena demo", "trials_per_goal": trials_per_goal})
-        self._start_first_trial(session["id"])
-        planned, done, idle_since, restarts = session["trials_planned"], -1, None, 0
+        session = self.api.create_session(SessionCreate(
+            name=name, world=world, algorithm=algorithm, model_id=model, robot_namespace=self.namespace,
+            operator="arena demo", trials_per_goal=trials_per_goal))
+        self._start_first_trial(session.id)
+        planned, done, idle_since, restarts = session.trials_planned, -1, None, 0
         deadline = time.monotonic() + planned * timeout_per_trial / max(self.speed, 1.0)
         while time.monotonic() < deadline:
             if stop is not None and stop.requested:
                 raise KeyboardInterrupt
-            session = self.api.get(f"/api/sessions/{session['id']}")
-            if session["trials_done"] != done:
-                done, restarts = session["trials_done"], 0
+            session = self.api.session(session.id)
+            if session.trials_done != done:
+                done, restarts = session.trials_done, 0
                 if progress:
                     progress(done, planned)
-            running = self._running(session["id"])
-            if session["next_slot"] is None and not running:
+            running = self._running(session.id)
+            if session.next_slot is None and not running:
                 return session
             self.check_alive()
             # The service runs the plan trial after trial, but stops its chain when a trial cannot start
@@ -193,8 +153,8 @@ class Pipeline:
                 if restarts >= 5:
                     raise RuntimeError(f"session {name!r}: the next trial would not start (see the service's events)")
                 try:
-                    self.api.post(f"/api/sessions/{session['id']}/trials")
-                except RuntimeError as exc:
+                    self.api.start_trial(session.id)
+                except ApiError as exc:
                     print(f"    next trial not started yet: {exc}", flush=True)
                 restarts, idle_since = restarts + 1, None
             time.sleep(0.5)
@@ -206,17 +166,16 @@ class Pipeline:
         deadline = time.monotonic() + patience
         while True:
             try:
-                self.api.post(f"/api/sessions/{session_id}/trials")
+                self.api.start_trial(session_id)
                 return
-            except RuntimeError as exc:
-                if "HTTP 409" not in str(exc) or time.monotonic() > deadline:
+            except ApiError as exc:
+                if exc.status_code != 409 or time.monotonic() > deadline:
                     raise
                 self.check_alive()
                 time.sleep(1.0)
 
     def _running(self, session_id: int) -> bool:
-        trials = self.api.get(f"/api/sessions/{session_id}/trials")
-        return any(t.get("outcome") in (None, "") for t in trials)
+        return any(t.outcome is None for t in self.api.session_trials(session_id))
 
     def check_alive(self) -> None:
         """Raise with its last output if a part that must stay up has exited."""
@@ -225,10 +184,12 @@ class Pipeline:
                 raise RuntimeError(f"{child.name} exited ({child.proc.returncode}):\n" + "\n".join(child.lines[-15:]))
 
     def stats(self, session_id: int) -> dict:
-        return self.api.get(f"/api/stats?session_id={session_id}")
+        """The session's statistics as ``/api/stats`` returns them."""
+        return self.api.stats(session_id=session_id)
 
     def close(self) -> None:
         self.group.stop_all()
+        self.api.close()
 
     def __enter__(self) -> "Pipeline":
         return self
@@ -236,16 +197,3 @@ class Pipeline:
     def __exit__(self, *exc) -> None:
         self.close()
 
-
-def format_row(row: dict) -> str:
-    """A Table-I line: success rate with its Wilson interval, time mean +- std over successes, and more."""
-    rate = row.get("success_rate")
-    ci = row.get("success_ci95")
-    rate_text = "n/a" if rate is None else f"{100 * rate:5.1f} %"
-    ci_text = f" [{100 * ci[0]:.0f}-{100 * ci[1]:.0f} %]" if ci else ""
-    mean, std = row.get("episode_time_mean"), row.get("episode_time_std")
-    time_text = "n/a" if mean is None else f"{mean:.2f} +- {std:.2f} s" if std is not None else f"{mean:.2f} s"
-    spl = row.get("spl")
-    return (f"{row['world']:<8} {row['algorithm'].upper():<5} success {row['successes']}/{row['trials']} = {rate_text}{ci_text}"
-            f"  time {time_text}  SPL {'n/a' if spl is None else f'{spl:.2f}'}"
-            f"  collisions {row['collisions']}  timeouts {row['timeouts']}")

@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 
 from arena.demo import zenoh_flags, add_pipeline_args
-from arena.pipeline import Pipeline, format_row
+from arena.pipeline import Pipeline
 
 WORLDS = ("stage1", "stage2", "stage3")
 ALGOS = ("dqn", "ddqn")
@@ -62,7 +62,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
                 session = pipe.run_session(name=f"reproduce {algo} {world}", world=world, algorithm=algo, model=model,
                                            trials_per_goal=args.trials,
                                            progress=lambda d, n: print(f"    {d}/{n} trials", flush=True), stop=shutdown)
-                sessions.append(session["id"])
+                sessions.append(session.id)
         stats = _combined_stats(pipe, sessions)
         _write_report(pipe, stats, sessions, args.out)
     _print(stats)
@@ -73,34 +73,38 @@ def run_reproduce(args: argparse.Namespace) -> int:
 def _combined_stats(pipe: Pipeline, sessions: list[int]) -> dict:
     """Stats over exactly this run's sessions (the database may hold older ones)."""
     from evaluation import stats as stats_mod
-    from evaluation.schemas import TrialOut
 
-    trials = [TrialOut.model_validate({k: v for k, v in t.items() if k != "state"})  # "state" is computed
-              for sid in sessions for t in pipe.api.get(f"/api/sessions/{sid}/trials")]
+    trials = [t for sid in sessions for t in pipe.api.session_trials(sid)]
     return stats_mod.compute(t for t in trials if t.outcome is not None).model_dump(mode="json")
 
 
 def _print(stats: dict) -> None:
+    """Table I as ``domain.stats`` renders it, the paper's figures under each row."""
+    from domain.stats import TableRow, format_header, format_row
+
+    rows = [(f"{r['world']} {r['algorithm'].upper()}", TableRow.from_dict(r), r) for r in stats["rows"]]
+    spl = any(table.spl is not None for _, table, _ in rows)
     print("\nTable I analogue (simulated camera -> tracker -> agent -> evaluation):")
-    for row in stats["rows"]:
-        print("  " + format_row(row))
+    print(format_header(spl=spl))
+    for label, table, row in rows:
+        print(format_row(label, table, spl=spl))
         if (row["world"], row["algorithm"]) in PAPER:
-            print("  " + " " * 15 + paper_line(row["world"], row["algorithm"]))
+            print(f"{'':18s} {paper_line(row['world'], row['algorithm'])}")
     for cmp in stats["comparisons"]:
         print(f"  Fisher's exact test {cmp['world']}: {cmp['a'].upper()} vs {cmp['b'].upper()} p = {cmp['p_value']:.3f}")
 
 
 def _write_report(pipe: Pipeline, stats: dict, sessions: list[int], out: Path) -> None:
-    from evaluation import tables
+    from evaluation import table_export
     from evaluation.stats import Stats
 
     model = Stats.model_validate(stats)
     (out / "table.json").write_text(json.dumps({"sessions": sessions, "stats": stats, "paper": {
         f"{w}/{a}": {"success_rate": r, "episode_time_mean": m, "episode_time_std": s} for (w, a), (r, m, s) in PAPER.items()}},
         indent=2))
-    (out / "table.csv").write_text(tables.to_csv(model))
-    (out / "table.html").write_text(tables.to_html(model))
-    (out / "table.tex").write_text(tables.to_latex(model))
+    (out / "table.csv").write_text(table_export.to_csv(model))
+    (out / "table.html").write_text(table_export.to_html(model))
+    (out / "table.tex").write_text(table_export.to_latex(model))
     _plot_success(stats, out / "success_rate.png")
     _plot_trajectories(pipe, sessions, out)
 
@@ -138,14 +142,14 @@ def _plot_trajectories(pipe: Pipeline, sessions: list[int], out: Path) -> None:
     from domain.world import load_world
 
     for sid in sessions:
-        session = pipe.api.get(f"/api/sessions/{sid}")
-        world = load_world(session["world"])
+        session = pipe.api.session(sid)
+        world = load_world(session.world)
         trials = []
-        for t in pipe.api.get(f"/api/sessions/{sid}/trials"):
-            samples = pipe.api.get(f"/api/trials/{t['id']}/trajectory?source=tracker")
+        for t in pipe.api.session_trials(sid):
+            samples = pipe.api.trajectory(t.id, source="tracker")
             if samples:
-                trials.append({"goal_index": t["goal_index"], "outcome": t["outcome"],
-                               "path": np.array([[s["x"], s["y"]] for s in samples])})
-        goals = [(g["x"], g["y"]) if isinstance(g, dict) else tuple(g) for g in session["plan"]["goals"]]
-        plot_trajectories(world, goals, trials, out / f"trajectories_{session['world']}_{session['algorithm']}.png",
-                          goal_radius=TaskConfig.paper().goal_radius, title=session["name"])
+                trials.append({"goal_index": t.goal_index, "outcome": t.outcome and t.outcome.value,
+                               "path": np.array([[s.x, s.y] for s in samples])})
+        goals = [(g.x, g.y) for g in session.plan.goals]
+        plot_trajectories(world, goals, trials, out / f"trajectories_{session.world}_{session.algorithm}.png",
+                          goal_radius=TaskConfig.paper().goal_radius, title=session.name)
