@@ -58,7 +58,7 @@ def train_command(args: argparse.Namespace) -> int:
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
-    from agent.evaluate import Conditions, evaluate_worlds, format_row, format_worlds
+    from agent.evaluate import Conditions, evaluate_worlds, format_evaluation, format_worlds
     from agent.model_file import load_model
     from agent.networks import configure_torch_for_cpu
     from agent.plots import plot_trajectories
@@ -87,7 +87,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
     rows, overall, trials_of = evaluate_worlds(model, worlds, task, args.trials, args.epsilon, args.seed, conditions,
                                                jitter, context)
     name = args.worlds or worlds[0].name
-    print(format_row(rows[0]) if args.world else format_worlds(rows, overall))
+    print(format_evaluation(rows[0]) if args.world else format_worlds(rows, overall))
     result = rows[0] if args.world else {**overall, "worlds": rows}
     out = Path(args.out) if args.out else _default_evaluation_dir(Path(model.source), name)
     out.mkdir(parents=True, exist_ok=True)

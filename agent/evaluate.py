@@ -7,7 +7,7 @@ of one goal are distinct runs, not near duplicates of one.
 
 All trials run at once as copies of one batched env (copy k aims at goal ``k // trials``). Episode time is
 simulated seconds (steps x dt). Time and path length are averaged over *successful* trials, as Table I
-reports the time to reach the goal.
+reports the time to reach the goal; the figures are :mod:`domain.stats`' (the service's too).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import torch
 from agent.config import GENERATED
 from agent.exploration import epsilon_greedy
 from agent.model_file import QModel, check_model, reduction_of
+from domain.stats import TableRow, TrialResult, format_table
 from domain.task import Outcome
 
 
@@ -105,22 +106,19 @@ def run_trials(model: QModel, world, task, trials: int = 25, epsilon: float = 0.
     return [Trial(int(k // trials), Outcome.of_code(outcome[k]), int(steps[k]), np.asarray(paths[k])) for k in range(n)]
 
 
-def _mean_std(values: list[float]) -> tuple[float | None, float | None]:
-    if not values:
-        return None, None
-    return float(np.mean(values)), float(np.std(values))
+FIELDS = ("trials", "successes", "success_rate", "collisions", "timeouts", "episode_time_mean", "episode_time_std",
+          "path_length_mean")  # what a row of `arena evaluate --json` holds (domain.stats.TableRow's names)
+
+
+def table_row(trials: list[Trial], dt: float) -> TableRow:
+    return TableRow.from_trials(TrialResult(t.outcome, t.steps * dt, t.path_length) for t in trials)
 
 
 def summarise(trials: list[Trial], dt: float) -> dict:
-    """The Table-I figures of a set of trials (success rate 0-1; times in simulated seconds)."""
-    ok = [t for t in trials if t.outcome == "success"]
-    time_mean, time_std = _mean_std([t.steps * dt for t in ok])
-    path_mean, _ = _mean_std([t.path_length for t in ok])
-    return {"trials": len(trials), "successes": len(ok),
-            "success_rate": len(ok) / len(trials) if trials else 0.0,
-            "collisions": sum(t.outcome == "collision" for t in trials),
-            "timeouts": sum(t.outcome == "timeout" for t in trials),
-            "episode_time_mean": time_mean, "episode_time_std": time_std, "path_length_mean": path_mean}
+    """The Table-I figures of a set of trials (success rate 0-1; times in simulated seconds; the time's std
+    is the sample std, None under two successes)."""
+    row = table_row(trials, dt).to_dict()
+    return {**{name: row[name] for name in FIELDS}, "success_rate": row["success_rate"] or 0.0}
 
 
 def evaluation_row(trials: list[Trial], goals, dt: float, **context) -> dict:
@@ -132,47 +130,25 @@ def evaluation_row(trials: list[Trial], goals, dt: float, **context) -> dict:
     return {**context, **summarise(trials, dt), "goals": per_goal}
 
 
-def _pm(mean: float | None, std: float | None) -> str:
-    return "-" if mean is None else f"{mean:.1f} +- {std:.1f}"
-
-
-def _conditions_text(row: dict) -> str:
+def _title(row: dict, what: str) -> str:
     parts = [row["conditions"]] if row.get("conditions") else []
     if row.get("jitter"):
         parts.append(f"start jitter +-{row['jitter'][0]:g} m, +-{row['jitter'][1]:g} deg")
-    return "".join(f"; {p}" for p in parts)
+    return (f"{row.get('algorithm', '?').upper()} {what} ({row['trials']} trials, epsilon {row.get('epsilon', 0)}"
+            f"{''.join(f'; {p}' for p in parts)})")
 
 
-def format_row(row: dict) -> str:
-    """A human-readable Table-I row, overall and per goal."""
-    head = f"{'':18s} {'success':>8s} {'time (s)':>14s} {'collisions':>10s} {'timeouts':>8s} {'path (m)':>8s}"
-    lines = [f"{row.get('algorithm', '?').upper()} on {row.get('world', '?')} "
-             f"({row['trials']} trials, epsilon {row.get('epsilon', 0)}{_conditions_text(row)})", head]
-
-    def line(label: str, r: dict) -> str:
-        path = "-" if r["path_length_mean"] is None else f"{r['path_length_mean']:.2f}"
-        return (f"{label:18s} {100 * r['success_rate']:7.1f}% {_pm(r['episode_time_mean'], r['episode_time_std']):>14s} "
-                f"{r['collisions']:>10d} {r['timeouts']:>8d} {path:>8s}")
-
-    for g in row["goals"]:
-        lines.append(line(f"goal ({g['goal'][0]:g}, {g['goal'][1]:g})", g))
-    lines.append(line("all", row))
-    return "\n".join(lines)
+def format_evaluation(row: dict) -> str:
+    """An evaluation row (:func:`evaluation_row`) as text: a Table-I line per goal and overall."""
+    lines = [(f"goal ({g['goal'][0]:g}, {g['goal'][1]:g})", TableRow.from_dict(g)) for g in row["goals"]]
+    return format_table([*lines, ("all", TableRow.from_dict(row))], title=_title(row, f"on {row.get('world', '?')}"))
 
 
 def format_worlds(rows: list[dict], overall: dict) -> str:
-    """One line per world and the overall line, for an evaluation over a set of worlds."""
-    head = f"{'world':18s} {'success':>8s} {'time (s)':>14s} {'collisions':>10s} {'timeouts':>8s}"
-    lines = [f"{overall.get('algorithm', '?').upper()} over {len(rows)} worlds "
-             f"({overall['trials']} trials, epsilon {overall.get('epsilon', 0)}{_conditions_text(overall)})", head]
-
-    def line(label: str, r: dict) -> str:
-        return (f"{label:18s} {100 * r['success_rate']:7.1f}% {_pm(r['episode_time_mean'], r['episode_time_std']):>14s} "
-                f"{r['collisions']:>10d} {r['timeouts']:>8d}")
-
-    lines += [line(r["world"], r) for r in rows]
-    lines.append(line("all", overall))
-    return "\n".join(lines)
+    """One Table-I line per world and the overall line, for an evaluation over a set of worlds."""
+    lines = [(r["world"], TableRow.from_dict(r)) for r in rows]
+    return format_table([*lines, ("all", TableRow.from_dict(overall))], title=_title(overall, f"over {len(rows)} worlds"),
+                        label="world")
 
 
 def evaluate_worlds(model: QModel, worlds: list, task, trials: int, epsilon: float, seed: int,

@@ -22,7 +22,7 @@ from agent.evaluate import Conditions  # noqa: E402
 from agent.model_file import load_model  # noqa: E402
 from agent.eval_jobs import Job, pooled, run_jobs  # noqa: E402
 from bench.report import table, write_section  # noqa: E402
-from evaluation.stats import wilson_interval  # noqa: E402
+from domain.stats import wilson_interval  # noqa: E402
 from sim.procgen import held_out_paths  # noqa: E402
 
 MODELS = [f"{a}_stage{k}" for k in (1, 2, 3) for a in ("dqn", "ddqn")] + ["dqn_general", "ddqn_general"]

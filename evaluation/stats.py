@@ -1,4 +1,5 @@
-"""Statistics of trial outcomes per world x algorithm, beyond the paper's Table I.
+"""Statistics of the service's trials per world x algorithm: Table I (:mod:`domain.stats`, the definition
+`arena evaluate` uses too) and, beyond it, DQN vs DDQN compared.
 
 Definitions (also returned with every result, so a reader of an export knows them):
 
@@ -20,12 +21,12 @@ from collections import defaultdict
 from collections.abc import Iterable
 from typing import Annotated
 
-import numpy as np
 from pydantic import BaseModel, Field
-from scipy.stats import binomtest, fisher_exact
+from scipy.stats import fisher_exact
 
-from evaluation.models import Outcome
-from evaluation.schemas import COUNTED, TrialOut
+from domain.json_safe import finite
+from domain.stats import TableRow, TrialResult
+from evaluation.schemas import TrialOut
 
 DEFINITIONS = [
     "trials: outcomes success, collision and timeout; aborted and interrupted trials are excluded",
@@ -73,52 +74,18 @@ class Stats(BaseModel):
     definitions: list[str] = DEFINITIONS
 
 
-def wilson_interval(successes: int, trials: int) -> tuple[float, float] | None:
-    if trials == 0:
-        return None
-    ci = binomtest(successes, trials).proportion_ci(confidence_level=0.95, method="wilson")
-    return float(ci.low), float(ci.high)
-
-
 def shortest_path(trial: TrialOut) -> float:
+    """SPL's l_i: the runner's ``shortest_path`` if it gave one, else the straight line start-goal."""
     if trial.shortest_path is not None:
         return trial.shortest_path
     return math.hypot(trial.goal.x - trial.start.x, trial.goal.y - trial.start.y)
 
 
-def spl(trials: list[TrialOut]) -> float | None:
-    """None when there are no trials or a successful one has no path length."""
-    terms = []
-    for t in trials:
-        if t.outcome != Outcome.success:
-            terms.append(0.0)
-            continue
-        if t.path_length is None:
-            return None
-        best = shortest_path(t)
-        terms.append(best / max(t.path_length, best) if best > 0 else 1.0)
-    return float(np.mean(terms)) if terms else None
-
-
-def _mean(values: list[float]) -> float | None:
-    return float(np.mean(values)) if values else None
-
-
 def row(world: str, algorithm: str, trials: list[TrialOut]) -> StatsRow:
-    counted = [t for t in trials if t.outcome in COUNTED]
-    ok = [t for t in counted if t.outcome == Outcome.success]
-    ci = wilson_interval(len(ok), len(counted))
-    times = [t.episode_time for t in ok if t.episode_time is not None]
-    paths = [t.path_length for t in ok if t.path_length is not None]
-    return StatsRow(
-        world=world, algorithm=algorithm, trials=len(counted), successes=len(ok),
-        success_rate=len(ok) / len(counted) if counted else None, success_ci95=list(ci) if ci else None,
-        episode_time_mean=_mean(times), episode_time_std=float(np.std(times, ddof=1)) if len(times) > 1 else None,
-        spl=spl(counted), path_length_mean=_mean(paths),
-        collisions=sum(t.outcome == Outcome.collision for t in counted),
-        timeouts=sum(t.outcome == Outcome.timeout for t in counted),
-        excluded=sum(t.outcome in (Outcome.aborted, Outcome.interrupted) for t in trials),
-    )
+    """The Table-I row of finished trials."""
+    table = TableRow.from_trials(TrialResult(str(t.outcome), t.episode_time, t.path_length, shortest_path(t))
+                                 for t in trials)
+    return StatsRow(world=world, algorithm=algorithm, **table.to_dict())
 
 
 def fisher(world: str, a: StatsRow, b: StatsRow) -> FisherComparison:
@@ -126,9 +93,8 @@ def fisher(world: str, a: StatsRow, b: StatsRow) -> FisherComparison:
               "b_successes": b.successes, "b_failures": b.trials - b.successes}
     odds, p = fisher_exact([[counts["a_successes"], counts["a_failures"]], [counts["b_successes"], counts["b_failures"]]],
                            alternative="two-sided")
-    odds = float(odds)
     return FisherComparison(world=world, a=a.algorithm, b=b.algorithm, **counts,
-                            odds_ratio=odds if math.isfinite(odds) else None, p_value=float(p))
+                            odds_ratio=finite(float(odds)), p_value=float(p))
 
 
 def compute(trials: Iterable[TrialOut]) -> Stats:

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from domain.json_safe import finite
 from evaluation.outcomes import (STALL, Ending, StallWatch, TrialRules, goal_distance, judge_pose, judge_scan,
                                  nearest_return)
 from domain.world import World
@@ -73,7 +74,7 @@ class TrialWatch:
     def end_detail(self, ending: Ending) -> dict:
         """What the event log keeps with ``ending``, decided by the latest pose."""
         detail = {"goal_distance": self.goal_distance(),
-                  "clearance": self.clearance if math.isfinite(self.clearance) else None}
+                  "clearance": finite(self.clearance)}
         if ending == STALL:
             detail["stalled_for"] = self.stall.stalled_for(self.last_t)
         return detail
@@ -88,7 +89,7 @@ class TrialWatch:
         length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
         clearance = self.min_clearance
         return {"episode_time": self.elapsed(), "path_length": length,
-                "min_clearance": clearance if math.isfinite(clearance) else None,  # None: a world with no obstacles
+                "min_clearance": finite(clearance),  # None: a world with no obstacles
                 "n_commands": self.n_commands}
 
     def live(self) -> dict:

@@ -18,7 +18,7 @@ def test_demo_runs_an_unattended_session_end_to_end(zenoh_ports, tmp_path):
                           "--port", str(free_port()), "--data-dir", str(data)],
                          cwd=REPO, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
-    row = re.search(r"stage1\s+DDQN\s+success (\d+)/(\d+)", out.stdout)
+    row = re.search(r"stage1 DDQN\s+(\d+)/(\d+)", out.stdout)  # domain.stats.format_row: successes/trials
     assert row, out.stdout
     successes, trials = int(row[1]), int(row[2])
     assert trials == 4, "one trial per evaluation goal"

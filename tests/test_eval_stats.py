@@ -9,7 +9,8 @@ from datetime import UTC, datetime
 
 import pytest
 
-from evaluation import stats, tables
+from domain.stats import wilson_interval
+from evaluation import stats, table_export
 from evaluation.models import Outcome
 from evaluation.schemas import Point, Pose, TrialOut
 
@@ -33,7 +34,7 @@ def wilson_closed_form(k: int, n: int, z: float = 1.959963984540054) -> tuple[fl
 
 @pytest.mark.parametrize("k,n", [(0, 4), (3, 4), (4, 4), (12, 16), (1, 1)])
 def test_wilson_interval_matches_the_closed_form(k, n):
-    assert stats.wilson_interval(k, n) == pytest.approx(wilson_closed_form(k, n), abs=1e-9)
+    assert wilson_interval(k, n) == pytest.approx(wilson_closed_form(k, n), abs=1e-9)
 
 
 def test_table_one_row_counts_valid_trials_and_uses_sample_std():
@@ -76,7 +77,7 @@ def test_rows_without_successes_have_no_time_and_undefined_odds_are_null():
 
 def test_csv_table_carries_the_raw_numbers():
     result = stats.compute([trial("success", time=30.0), trial("success", time=34.0), trial("collision")])
-    (row,) = list(csv.DictReader(io.StringIO(tables.to_csv(result))))
+    (row,) = list(csv.DictReader(io.StringIO(table_export.to_csv(result))))
     assert row["world"] == "stage2" and int(row["trials"]) == 3 and int(row["successes"]) == 2
     assert float(row["episode_time_mean"]) == pytest.approx(32.0)
     assert float(row["success_ci95_low"]) == pytest.approx(wilson_closed_form(2, 3)[0])
@@ -85,7 +86,7 @@ def test_csv_table_carries_the_raw_numbers():
 
 def test_latex_table_is_booktabs_and_escapes_user_text():
     result = stats.compute([trial("success", world="lab_arena#1", algorithm="dqn&co"), trial("success", world="lab_arena#1", algorithm="dqn&co", time=34.0)])
-    tex = tables.to_latex(result)
+    tex = table_export.to_latex(result)
     assert all(rule in tex for rule in (r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}{llrrrrrrrr}"))
     assert r"lab\_arena\#1 & DQN\&CO & 2 & 2 & 100.0 (34.2--100.0) & 32.0 $\pm$ 2.8" in tex
     assert "lab_arena#1" not in tex and "±" not in tex
@@ -93,6 +94,6 @@ def test_latex_table_is_booktabs_and_escapes_user_text():
 
 def test_html_table_escapes_user_text():
     result = stats.compute([trial("success", world="<script>alert(1)</script>")])
-    page = tables.to_html(result)
+    page = table_export.to_html(result)
     assert "<script>" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
     assert page.count("<tr>") == 2  # header + one row

@@ -12,9 +12,9 @@ import pytest
 
 from agent.metrics import EpisodeRecord, MetricsLog
 from evaluation.schemas import Pose, Sample, Slot
-from evaluation.stats import wilson_interval
+from domain.stats import wilson_interval
 from evaluation.store import Store
-from web_stack import SCREENSHOTS, browser, needs_chromium, page, screenshot, stack  # noqa: F401 - fixtures
+from web_stack import SCREENSHOTS, needs_chromium, screenshot
 
 pytestmark = needs_chromium
 expect = pytest.importorskip("playwright.sync_api").expect

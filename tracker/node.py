@@ -17,6 +17,7 @@ from collections import deque
 
 import numpy as np
 
+from domain.json_safe import finite
 from tracker.pipeline import RobotPose, TrackerPipeline
 from wire import codecs, keys
 
@@ -70,7 +71,7 @@ class TrackerNode:
         lat = np.array(self.latencies) * 1e3 if self.latencies else np.zeros(1)
         out = {
             "state": pose.state, "valid": pose.valid, "confidence": round(pose.confidence, 3),
-            "x": _finite(pose.x), "y": _finite(pose.y), "yaw": _finite(pose.yaw), "stamp": pose.t,
+            **{k: finite(round(float(getattr(pose, k)), 5)) for k in ("x", "y", "yaw")}, "stamp": pose.t,
             "marker_id": pose.marker_id, "fps": pipe["fps"], "latency_ms": round(float(lat[-1]), 3),
             "latency_p95_ms": round(float(np.percentile(lat, 95)), 3), "frames": pipe["frames"],
             "found_by": pipe["found_by"], "faults": pipe["faults"],
@@ -78,10 +79,6 @@ class TrackerNode:
         if self.source is not None:
             out["source"] = self.source.status().to_dict()
         return out
-
-
-def _finite(value: float) -> float | None:
-    return round(value, 5) if math.isfinite(value) else None
 
 
 def add_run_command(subparsers) -> argparse.ArgumentParser:

@@ -1,4 +1,5 @@
-"""Table I (per world x algorithm) as CSV, HTML and LaTeX (booktabs), ready to paste into a paper.
+"""Table I of the service's statistics (per world x algorithm, :mod:`evaluation.stats`) exported as CSV, HTML
+and LaTeX (booktabs), ready to paste into a paper.
 
 CSV carries the raw numbers; HTML and LaTeX carry formatted cells and a caption stating the definitions.
 User text (world and algorithm names) is escaped for HTML and LaTeX.
