@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from arena.pipeline import Pipeline
+from wire.options import add_zenoh_args, zenoh_argv, zenoh_options
 
 
 def add_pipeline_args(p: argparse.ArgumentParser, data_dir: str = "data/demo") -> None:
@@ -19,11 +21,10 @@ def add_pipeline_args(p: argparse.ArgumentParser, data_dir: str = "data/demo") -
     p.add_argument("--port", type=int, default=8000, help="dashboard and API port on 127.0.0.1 (default 8000)")
     p.add_argument("--data-dir", type=Path, default=Path(data_dir),
                    help=f"where the database, token and camera model go (default {data_dir})")
-    p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="run every part as a client of this Zenoh router instead of embedded peers")
     p.add_argument("--quiet", action="store_true", help="don't echo the parts' output")
     p.add_argument("--ideal", action="store_true",
                    help="the virtual robot with the paper's ideal sensor and actuation instead of the realistic models")
+    add_zenoh_args(p)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,8 +40,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run_demo)
 
 
-def zenoh_flags(args) -> list[str]:
-    return [flag for ep in args.connect for flag in ("--connect", ep)]
+def zenoh_flags(args: argparse.Namespace) -> tuple[list[str], list[str]]:
+    """The Zenoh flags as (for every part, for the evaluation service alone): each part listening on the one
+    ``--listen`` endpoint would collide, so the service listens and the others join it as usual."""
+    opts = zenoh_options(args)
+    return zenoh_argv(replace(opts, listen=[])), [f for ep in opts.listen for f in ("--listen", ep)]
 
 
 def stats_table(rows: list[dict], title: str) -> str:
@@ -57,9 +61,10 @@ def run_demo(args: argparse.Namespace) -> int:
         raise ValueError("--trials must be at least 1")
     shutdown = Shutdown()
     model = args.model or f"{args.algo}_general"
-    with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=zenoh_flags(args), echo=not args.quiet) as pipe:
+    every_part, service_only = zenoh_flags(args)
+    with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=every_part, echo=not args.quiet) as pipe:
         print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({model})", flush=True)
-        pipe.start_service()
+        pipe.start_service(extra=service_only)
         pipe.start_scene(args.world, ideal=args.ideal)
         pipe.start_agent(model)
         url = f"http://127.0.0.1:{args.port}/"

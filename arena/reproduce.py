@@ -51,8 +51,9 @@ def run_reproduce(args: argparse.Namespace) -> int:
     shutdown = Shutdown()
     args.out.mkdir(parents=True, exist_ok=True)
     sessions: list[int] = []
-    with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=zenoh_flags(args), echo=not args.quiet) as pipe:
-        pipe.start_service()
+    every_part, service_only = zenoh_flags(args)
+    with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=every_part, echo=not args.quiet) as pipe:
+        pipe.start_service(extra=service_only)
         for world in args.worlds:
             pipe.start_scene(world, ideal=args.ideal)
             for algo in args.algos:
