@@ -103,7 +103,7 @@ class TrainConfig(FrozenConfig):
         return json.dumps(self.to_dict(), indent=2)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "TrainConfig":
+    def from_dict(cls, data: dict) -> TrainConfig:
         return cls.model_validate(data)
 
     @property

@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from multiprocessing import get_context
-
 from typing import TYPE_CHECKING
 
 from agent.evaluate import DEFAULT_JITTER, Conditions
@@ -19,7 +18,7 @@ if TYPE_CHECKING:
 @dataclass(frozen=True)
 class Job:
     model: str
-    world: "str | World"  # name, path or the world itself (it travels to the worker by pickle)
+    world: str | World  # name, path or the world itself (it travels to the worker by pickle)
     trials: int = 25  # per goal
     conditions: Conditions = Conditions()
     jitter: tuple[float, float] = DEFAULT_JITTER

@@ -25,7 +25,6 @@ from agent.model_file import QModel, check_model, reduction_of
 from domain.stats import TableRow, TrialResult, format_table
 from domain.task import Outcome
 
-
 log = logging.getLogger(__name__)
 DEFAULT_JITTER = (0.25, math.radians(30))  # m, rad: uniform start jitter of an evaluation
 

@@ -22,7 +22,7 @@ class EpsilonSchedule(FrozenConfig):
     decay: float = Field(0.99, gt=0.0, le=1.0)
 
     @model_validator(mode="after")
-    def _end_not_above_start(self) -> "EpsilonSchedule":
+    def _end_not_above_start(self) -> EpsilonSchedule:
         if self.end > self.start:
             raise ValueError(f"epsilon end ({self.end}) must not exceed start ({self.start})")
         return self

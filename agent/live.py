@@ -3,7 +3,8 @@
 :class:`LivePolicy` is the decision logic without any I/O: it keeps the latest scan, pose, goal and tracker
 state with their arrival times and turns them into one command. It builds the 26-float state with the
 same definitions as the simulator (:func:`domain.scan.observation_ranges` for the ranges,
-``domain.task.observe`` for the rest), so training and deployment share one observation. It holds (zero Twist) when the scan or pose is older than ``max_age`` seconds of
+``domain.task.observe`` for the rest), so training and deployment share one observation.
+It holds (zero Twist) when the scan or pose is older than ``max_age`` seconds of
 local (monotonic) time, when there is no goal, once the goal is reached, and while the tracker reports
 "lost". Freshness is judged by arrival time, not message stamps, so clock offsets between machines and a
 simulator running faster than real time cannot make stale data look fresh.

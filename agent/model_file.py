@@ -60,7 +60,7 @@ def observation_spec(reduction: str = "beam") -> dict:
             "layout": "ranges (m), heading to goal (rad), distance to goal (m)"}
 
 
-def reduction_of(model: "QModel") -> str:
+def reduction_of(model: QModel) -> str:
     """How ``model`` reads a scan: ``beam`` for files written before the key existed (the stage models)."""
     return model.metadata.get("observation", {}).get("reduction", "beam")
 

@@ -32,7 +32,7 @@ class NetworkSpec(FrozenConfig):
         return self.model_dump(mode="json")
 
     @classmethod
-    def from_dict(cls, data: dict) -> "NetworkSpec":
+    def from_dict(cls, data: dict) -> NetworkSpec:
         """From a model file's or a run's ``network``: shape keys required, ``dropout`` 0 where missing,
         other keys ignored."""
         return cls(obs_size=data["obs_size"], n_actions=data["n_actions"], hidden=data["hidden"],

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
@@ -96,7 +96,8 @@ class Trainer:
 
     def model_metadata(self) -> dict:
         c = self.config
-        return {"algorithm": c.algo, "world": c.world if c.generated else self.world.name, "sensors": c.sensors, "observation": observation_spec(c.observation),
+        return {"algorithm": c.algo, "world": c.world if c.generated else self.world.name, "sensors": c.sensors,
+                "observation": observation_spec(c.observation),
                 "actions": action_spec(self.task), "network": c.network.to_dict(), "task": c.task,
                 "training": {"command": c.command, "seed": c.seed, "preset": c.preset,
                              "episodes": self.progress.episodes, "env_steps": self.progress.env_steps,

@@ -10,12 +10,13 @@ import sys
 from arena import __version__
 
 # Each module exposes register(subparsers); order is the order of `arena --help`.
-COMMAND_MODULES = ["arena.demo", "arena.reproduce", "arena.orchestrate", "sim.cli", "sim.worlds_cli", "agent.cli", "tracker.cli", "evaluation.cli",
-                   "arena.health"]
+COMMAND_MODULES = ["arena.demo", "arena.reproduce", "arena.orchestrate", "sim.cli", "sim.worlds_cli", "agent.cli", "tracker.cli",
+                   "evaluation.cli", "arena.health"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="arena", description=__doc__.split(":", 1)[0] + ": navigation trials of DQN/DDQN TurtleBot3 policies.")
+    description = __doc__.split(":", 1)[0] + ": navigation trials of DQN/DDQN TurtleBot3 policies."
+    parser = argparse.ArgumentParser(prog="arena", description=description)
     parser.add_argument("--version", action="version", version=f"arena {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv for debug)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

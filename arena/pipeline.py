@@ -191,7 +191,7 @@ class Pipeline:
         self.group.stop_all()
         self.api.close()
 
-    def __enter__(self) -> "Pipeline":
+    def __enter__(self) -> Pipeline:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -95,7 +95,7 @@ class ProcessGroup:
         for child in reversed(self.children):
             self.stop(child, grace)
 
-    def __enter__(self) -> "ProcessGroup":
+    def __enter__(self) -> ProcessGroup:
         return self
 
     def __exit__(self, *exc) -> None:

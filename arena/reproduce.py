@@ -8,7 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
-from arena.demo import zenoh_flags, add_pipeline_args
+from arena.demo import add_pipeline_args, zenoh_flags
 from arena.pipeline import Pipeline
 
 WORLDS = ("stage1", "stage2", "stage3")

@@ -5,7 +5,8 @@ Trials: the batched simulator (``sim.vec_env.BatchedNavEnv``, realistic LDS-01 a
 goals, starts jittered by +-0.25 m and +-30 deg as ``arena evaluate`` does) in stage1-4 and generated
 held-out worlds, driven by the shipped models ``ddqn_stage1`` (which crashes in most arenas but stage1) and
 ``ddqn_stage2`` (which mostly arrives), every other trial each, with epsilon-greedy exploration (0.3), so that
-both crashes and arrivals are plentiful. Per step it records the true pose, the commanded twist and the simulator's outcome (collision:
+both crashes and arrivals are plentiful.
+Per step it records the true pose, the commanded twist and the simulator's outcome (collision:
 the centre's clearance under 0.12 m, ``domain.task.judge``, or out of bounds; the episode stops there).
 
 Replay, as the service would receive the trial from a virtual robot and the tracker:

@@ -40,10 +40,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from arena.processes import ProcessGroup, arena_argv  # noqa: E402
+from bench.pipeline_probe import NS, CpuMeter, Probe  # noqa: E402
 from bench.report import table, write_section  # noqa: E402
 from sim.lidar import scan as lidar_scan  # noqa: E402
 from sim.render import OverheadRenderer, RobotView  # noqa: E402
-from bench.pipeline_probe import NS, CpuMeter, Probe  # noqa: E402
 from wire.session import open_session  # noqa: E402
 
 MARKER, WORLD = 0, "stage2"

@@ -16,8 +16,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from agent.evaluate import Conditions  # noqa: E402
 from agent.eval_jobs import Job, pooled, run_jobs  # noqa: E402
+from agent.evaluate import Conditions  # noqa: E402
 from bench.models import MODELS, STAGES  # noqa: E402
 from bench.report import table, write_section  # noqa: E402
 from sim.procgen import held_out_paths  # noqa: E402

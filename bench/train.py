@@ -184,7 +184,7 @@ def main() -> None:
         theirs.append(sb3_throughput(args.steps, warmup))
         print(f"throughput run {i + 1}: arena {ours[-1]:,.0f} steps/s, SB3 {theirs[-1]:,.0f} steps/s", flush=True)
     a, s = statistics.median(ours), statistics.median(theirs)
-    rows = [["env steps/s while training (median of %d x %d steps)" % (args.repeats, args.steps),
+    rows = [[f"env steps/s while training (median of {args.repeats} x {args.steps} steps)",
              f"{a:,.0f}", f"{s:,.0f}", f"{a / s:.1f}x"]]
 
     command = " ".join(["python", "bench/train.py", *sys.argv[1:]])

@@ -40,7 +40,7 @@ class _Matrix(BaseModel):
     data: list[float]
 
     @model_validator(mode="after")
-    def _sized(self) -> "_Matrix":
+    def _sized(self) -> _Matrix:
         if len(self.data) != self.rows * self.cols:
             raise ValueError(f"expected rows * cols = {self.rows * self.cols} values in data, got {len(self.data)}")
         return self
@@ -94,7 +94,7 @@ class CameraInfo:
         object.__setattr__(self, "P", P)
 
     @classmethod
-    def from_ros(cls, data: object, source: str = "<memory>") -> "CameraInfo":
+    def from_ros(cls, data: object, source: str = "<memory>") -> CameraInfo:
         """Validate a decoded camera_info mapping; errors name ``source`` and the offending field."""
         if not isinstance(data, dict):
             raise CameraInfoError(f"{source}: expected a mapping at the top level, got {type(data).__name__}")
@@ -115,7 +115,7 @@ class CameraInfo:
         return cls(f.image_width, f.image_height, K, D, f.camera_name, R, P)
 
     @classmethod
-    def load(cls, path: str | Path) -> "CameraInfo":
+    def load(cls, path: str | Path) -> CameraInfo:
         return cls.from_ros(read_yaml(path, CameraInfoError), source=str(path))
 
     def to_ros(self) -> dict:
@@ -147,7 +147,7 @@ class CameraPose:
         object.__setattr__(self, "t", np.asarray(self.t, dtype=np.float64).reshape(3))
 
     @classmethod
-    def looking_down(cls, center_xy, height: float, yaw: float = 0.0) -> "CameraPose":
+    def looking_down(cls, center_xy, height: float, yaw: float = 0.0) -> CameraPose:
         """A camera ``height`` metres above ``center_xy`` looking straight down. ``yaw`` (radians,
         counter-clockwise) turns the image: at 0, world x points right and world y up in the image."""
         if height <= 0:
@@ -158,7 +158,7 @@ class CameraPose:
         return cls(R, -R @ position)
 
     @classmethod
-    def from_world(cls, world: World) -> "CameraPose":
+    def from_world(cls, world: World) -> CameraPose:
         """The mount the world file describes (``camera: height, center, yaw_deg``)."""
         return cls.looking_down(world.camera_center, world.camera.height, math.radians(world.camera.yaw_deg))
 

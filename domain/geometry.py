@@ -37,7 +37,7 @@ class _Edges:
     def __len__(self) -> int:
         return len(self.start)
 
-    def subset(self, rows: np.ndarray, box: np.ndarray) -> "_Edges":
+    def subset(self, rows: np.ndarray, box: np.ndarray) -> _Edges:
         return _Edges(self.start[rows], self.edge[rows], box[rows])
 
 
@@ -58,7 +58,7 @@ class Obstacles:
         self._inner = self._all if region is None else self._all.subset(self._facing_region(box), box)
 
     @classmethod
-    def of(cls, world: "World") -> "Obstacles":
+    def of(cls, world: World) -> Obstacles:
         b = world.bounds
         return cls(world.segments, world.circles, region=(b.xmin, b.xmax, b.ymin, b.ymax))
 
@@ -113,7 +113,7 @@ class Obstacles:
             return [(self._inner, slice(None))]
         return [(edges, rows) for edges, rows in ((self._inner, inside), (self._all, ~inside)) if rows.any()]
 
-    def _clearance(self, terms: "_EdgeTerms", points: np.ndarray) -> np.ndarray:
+    def _clearance(self, terms: _EdgeTerms, points: np.ndarray) -> np.ndarray:
         best = np.full(len(points), np.inf)
         if terms.dist is not None:
             dist = np.minimum.reduceat(terms.dist, terms.edges.group_starts, axis=0)  # (B, N)
@@ -124,7 +124,7 @@ class Obstacles:
             best = np.minimum(best, (to_centre - self.circles[:, 2, None]).min(axis=0))
         return best
 
-    def _cast(self, terms: "_EdgeTerms", origins, yaws, offsets, blocked) -> np.ndarray:
+    def _cast(self, terms: _EdgeTerms, origins, yaws, offsets, blocked) -> np.ndarray:
         n = len(origins)
         cos_yaw, sin_yaw = np.cos(yaws), np.sin(yaws)
         beam_cos = np.cos(offsets).astype(_F32)[:, None]  # (K, 1): beam directions in the robot frame
@@ -207,7 +207,7 @@ def _rotated(x: np.ndarray, y: np.ndarray, cos_yaw: np.ndarray, sin_yaw: np.ndar
     )
 
 
-def clearance(world: "World", points: np.ndarray) -> np.ndarray:
+def clearance(world: World, points: np.ndarray) -> np.ndarray:
     """Signed distance (N,) from points (N, 2) to the world's nearest obstacle, negative inside one."""
     return world.obstacles.clearance(points)
 

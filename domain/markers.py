@@ -7,14 +7,14 @@ marker images from it (``sim.markers``).
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import cv2
 
 DICTIONARIES = sorted(name for name in dir(cv2.aruco) if name.startswith("DICT_"))
 
 
-@lru_cache(maxsize=None)
+@cache
 def aruco_dictionary(name: str) -> cv2.aruco.Dictionary:
     """The predefined dictionary called ``name`` (``"DICT_4X4_50"``, ``"DICT_APRILTAG_36h11"``, ...)."""
     if name not in DICTIONARIES:

@@ -92,7 +92,7 @@ class TableRow:
     spl: float | None = None
 
     @classmethod
-    def from_trials(cls, trials: Iterable[TrialResult]) -> "TableRow":
+    def from_trials(cls, trials: Iterable[TrialResult]) -> TableRow:
         every = list(trials)
         counted = [t for t in every if t.outcome in COUNTED]
         ok = [t for t in counted if t.outcome == Outcome.success]
@@ -104,7 +104,7 @@ class TableRow:
                    spl=spl(counted))
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> "TableRow":
+    def from_dict(cls, data: Mapping) -> TableRow:
         """A row back from its JSON (``to_dict``, ``/api/stats``, ``arena evaluate --json``); other keys are
         ignored, missing ones take their defaults."""
         return cls(**{f.name: data[f.name] for f in fields(cls) if data.get(f.name) is not None})

@@ -51,7 +51,7 @@ class Outcome(enum.StrEnum):
             raise ValueError(f"a simulated episode never ends {self.value!r}") from None
 
     @classmethod
-    def of_code(cls, code: int) -> "Outcome":
+    def of_code(cls, code: int) -> Outcome:
         """The outcome a step code stands for (not :data:`RUNNING`)."""
         try:
             return _OF_CODE[int(code)]
@@ -74,11 +74,11 @@ class TaskConfig(FrozenConfig):
     actions: Annotated[tuple[float, ...], Field(min_length=1)] = (-1.5, -0.75, 0.0, 0.75, 1.5)  # rad/s, one per action
 
     @classmethod
-    def paper(cls) -> "TaskConfig":
+    def paper(cls) -> TaskConfig:
         return cls()
 
     @classmethod
-    def released(cls) -> "TaskConfig":
+    def released(cls) -> TaskConfig:
         return cls(goal_radius=0.35, collision_distance=0.18)
 
     @property
@@ -104,7 +104,7 @@ def observe(ranges: np.ndarray, poses: np.ndarray, goals: np.ndarray) -> np.ndar
     return out
 
 
-def in_bounds(world: "World", xy: np.ndarray) -> np.ndarray:
+def in_bounds(world: World, xy: np.ndarray) -> np.ndarray:
     """Whether each point (N, 2+) lies inside the world's bounds (N,)."""
     b = world.bounds
     inside = (xy[:, :2] >= (b.xmin, b.ymin)) & (xy[:, :2] <= (b.xmax, b.ymax))

@@ -47,7 +47,7 @@ class Bounds(_Strict):
     ymax: float
 
     @model_validator(mode="after")
-    def _ordered(self) -> "Bounds":
+    def _ordered(self) -> Bounds:
         if not (self.xmin < self.xmax and self.ymin < self.ymax):
             raise ValueError("expected xmin < xmax and ymin < ymax")
         return self
@@ -93,7 +93,7 @@ class GoalRegion(_Strict):
     clearance: Annotated[float, Field(ge=0)] = 0.3
 
     @model_validator(mode="after")
-    def _ordered(self) -> "GoalRegion":
+    def _ordered(self) -> GoalRegion:
         if not (self.xmin < self.xmax and self.ymin < self.ymax):
             raise ValueError("expected xmin < xmax and ymin < ymax")
         return self
@@ -122,7 +122,7 @@ class MarkerSet(_Strict):
     items: list[Marker] = []
 
     @model_validator(mode="after")
-    def _unique(self) -> "MarkerSet":
+    def _unique(self) -> MarkerSet:
         ids = [m.id for m in self.items]
         if len(ids) != len(set(ids)):
             raise ValueError(f"expected unique marker ids, got {ids}")
@@ -242,7 +242,7 @@ def resolve_world_path(name_or_path: str | Path) -> Path:
     return path
 
 
-def load_world(name_or_path: "str | Path | World") -> World:
+def load_world(name_or_path: str | Path | World) -> World:
     """Load a shipped world by name or a user's world file by path (a World passes through)."""
     if isinstance(name_or_path, World):
         return name_or_path

@@ -23,8 +23,18 @@ import httpx
 from pydantic import BaseModel, TypeAdapter
 
 from evaluation.api.query import EventQuery, ResultFilter, SessionQuery, TrialQuery
-from evaluation.schemas import (AbortRequest, EventOut, Health, OperatorAction, OutcomeOverride, SampleOut,
-                                SessionCreate, SessionOut, TrialOut, TrialStart)
+from evaluation.schemas import (
+    AbortRequest,
+    EventOut,
+    Health,
+    OperatorAction,
+    OutcomeOverride,
+    SampleOut,
+    SessionCreate,
+    SessionOut,
+    TrialOut,
+    TrialStart,
+)
 
 M = TypeVar("M", bound=BaseModel)
 DEFAULT_TIMEOUT = 10.0  # s per request
@@ -131,9 +141,9 @@ class EvaluationClient:
         while True:
             try:
                 return self.health()
-            except (httpx.TransportError, ApiError):
+            except (httpx.TransportError, ApiError) as exc:
                 if time.monotonic() > deadline:
-                    raise TimeoutError(f"the evaluation service at {self.base} did not answer within {timeout:.0f} s")
+                    raise TimeoutError(f"the evaluation service at {self.base} did not answer within {timeout:.0f} s") from exc
                 time.sleep(period)
 
     def worlds(self) -> list[str]:

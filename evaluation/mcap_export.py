@@ -43,7 +43,8 @@ def trial_records(session: SessionOut, trial: TrialOut, samples: Sequence[Sample
     records += [Message(m.t, f"{ns}/{m.topic}", m.msgtype, m.data) for m in messages]
     if not any(m.topic == "goal_pose" for m in messages):
         t0 = trial.started_at.timestamp()
-        records.append(Message(t0, f"{ns}/goal_pose", POSE_STAMPED, encode_pose_stamped(trial.goal.x, trial.goal.y, 0.0, t0, FRAME)))
+        goal = encode_pose_stamped(trial.goal.x, trial.goal.y, 0.0, t0, FRAME)
+        records.append(Message(t0, f"{ns}/goal_pose", POSE_STAMPED, goal))
     return sorted(records, key=lambda m: m.t)
 
 

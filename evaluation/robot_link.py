@@ -2,7 +2,8 @@
 
 One set of wildcard subscribers covers every robot namespace on the network (``**/tracked_pose``,
 ``**/odom``, ``**/scan``, ``**/cmd_vel``, ``arena/**/agent/status``, ``arena/**/tracker/status``,
-``arena/**/sim/event`` and the agents' liveliness tokens), so a robot needs no configuration here: it appears when it first speaks.
+``arena/**/sim/event`` and the agents' liveliness tokens), so a robot needs no configuration
+here: it appears when it first speaks.
 Decoded messages, with their raw CDR bytes for the trial's message log, go to a :class:`BusListener`.
 The runner never publishes ``cmd_vel``: it sends goals (``goal_pose``) and ``{"command": "stop"}`` to the
 agent, and resets virtual robots through their ``sim/reset`` queryable.
@@ -12,7 +13,8 @@ from __future__ import annotations
 
 import json
 import logging
-from typing import Any, Callable, Protocol
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import zenoh
 

@@ -21,8 +21,19 @@ from sqlalchemy.orm import Session, joinedload, selectinload, sessionmaker
 from evaluation.db import WRITE, create_engine, migrate
 from evaluation.errors import Conflict, Invalid, NotFound, check_finite
 from evaluation.models import EvalSession, Event, Outcome, TrajectorySample, Trial, TrialMessage
-from evaluation.schemas import (COUNTED, EventOut, Message, Plan, Pose, Sample, SampleOut, SessionCreate, SessionOut,
-                                Slot, TrialOut)
+from evaluation.schemas import (
+    COUNTED,
+    EventOut,
+    Message,
+    Plan,
+    Pose,
+    Sample,
+    SampleOut,
+    SessionCreate,
+    SessionOut,
+    Slot,
+    TrialOut,
+)
 from evaluation.store_records import MESSAGE_TOPIC, known_msgtype, plan_of, session_out, trajectory_length, trial_out
 
 INTERRUPTED_REASON = "the service stopped while the trial was running"
@@ -290,7 +301,8 @@ class Store:
             return [trial_out(row) for row in db.scalars(query.limit(limit).offset(offset))]
 
     def trajectory(self, trial_id: int, source: str | None = None) -> list[SampleOut]:
-        query = sa.select(TrajectorySample).where(TrajectorySample.trial_id == trial_id).order_by(TrajectorySample.t, TrajectorySample.id)
+        query = (sa.select(TrajectorySample).where(TrajectorySample.trial_id == trial_id)
+                 .order_by(TrajectorySample.t, TrajectorySample.id))
         if source is not None:
             query = query.where(TrajectorySample.source == source)
         with self._read() as db:

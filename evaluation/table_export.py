@@ -47,7 +47,8 @@ def _num(value: float | None, digits: int) -> str:
 
 def _cells(r: StatsRow) -> list[str]:
     """Formatted cells with ± and – (LaTeX output converts them)."""
-    rate = "–" if r.success_rate is None else f"{100 * r.success_rate:.1f} ({100 * r.success_ci95[0]:.1f}–{100 * r.success_ci95[1]:.1f})"
+    rate = ("–" if r.success_rate is None
+            else f"{100 * r.success_rate:.1f} ({100 * r.success_ci95[0]:.1f}–{100 * r.success_ci95[1]:.1f})")
     time = _num(r.episode_time_mean, 1) + ("" if r.episode_time_std is None else f" ± {r.episode_time_std:.1f}")
     return [r.world, r.algorithm.upper(), str(r.trials), str(r.successes), rate, time, _num(r.spl, 2),
             _num(r.path_length_mean, 2), str(r.collisions), str(r.timeouts)]

@@ -18,9 +18,8 @@ import math
 import numpy as np
 
 from domain.json_safe import finite
-from evaluation.outcomes import (STALL, Ending, StallWatch, TrialRules, goal_distance, judge_pose, judge_scan,
-                                 nearest_return)
 from domain.world import World
+from evaluation.outcomes import STALL, Ending, StallWatch, TrialRules, goal_distance, judge_pose, judge_scan, nearest_return
 from evaluation.schemas import TrialOut
 
 

@@ -1,7 +1,8 @@
 """Trial data into the store from one thread, in batches, so Zenoh callbacks never wait on the database.
 
 Poses and messages are queued as they arrive and inserted every ``flush_interval`` (~100 ms), every
-trial's in one transaction (one commit, whatever the number of robots). Finishing a trial goes through the same queue: everything queued for the trial before it is
+trial's in one transaction (one commit, whatever the number of robots).
+Finishing a trial goes through the same queue: everything queued for the trial before it is
 written first, so a trial's samples are complete when it closes (the store refuses samples for a
 finished trial). A failing insert is logged and counted, never fatal: the runner keeps running trials.
 """

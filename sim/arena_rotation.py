@@ -17,6 +17,8 @@ from sim.kinematics import Realism
 from sim.lidar import LidarModel
 from sim.vec_env import BatchedNavEnv, Randomisation
 
+DEFAULT_RANDOMISATION = Randomisation()  # the default ranges; one instance, shared as the argument default
+
 
 class RotatingArenas:
     """``reset() -> obs (N, 26)``; ``step(actions) -> obs, reward, terminated, truncated, info`` (as
@@ -24,7 +26,7 @@ class RotatingArenas:
 
     def __init__(self, n_envs: int, task: TaskConfig, seed: int, groups: int = 4, swap_every: int = 500,
                  lidar: LidarModel | None = None, realism: Realism | None = None,
-                 randomisation: Randomisation | None = Randomisation(), observation: str = "beam"):
+                 randomisation: Randomisation | None = DEFAULT_RANDOMISATION, observation: str = "beam"):
         if n_envs % groups:
             raise ValueError(f"n_envs ({n_envs}) must be a multiple of groups ({groups})")
         self.n_envs, self.task, self.run_seed, self.groups, self.swap_every = n_envs, task, seed, groups, swap_every

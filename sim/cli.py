@@ -30,7 +30,8 @@ def _add_camera_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("camera")
     g.add_argument("--fps", type=float, default=30.0, help="camera frames per simulated second (default 30)")
     g.add_argument("--resolution", default="1280x720", help="WIDTHxHEIGHT (default 1280x720)")
-    g.add_argument("--camera-info", metavar="YAML", help="camera intrinsics (ROS camera_info YAML); default: a wide-angle lens that fits the arena")
+    g.add_argument("--camera-info", metavar="YAML",
+                   help="camera intrinsics (ROS camera_info YAML); default: a wide-angle lens that fits the arena")
     g.add_argument("--jpeg-quality", type=int, default=90, help="JPEG quality 1-100 (default 90)")
     g.add_argument("--write-camera-info", metavar="YAML", help="write the camera model in use to this file (for the tracker)")
 
@@ -53,7 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--speed", type=float, default=1.0, help="simulation speed factor vs. real time (default 1.0)")
     r.add_argument("--spawn", type=_pose, help="start pose X,Y,YAW (default: the world's spawn)")
     r.add_argument("--seed", type=int, default=0,
-                   help="seed for sensor, motor and odometry noise and (with the namespace) the wheels' odometry scale errors (default 0)")
+                   help="seed for sensor, motor and odometry noise and (with the namespace) the wheels' odometry scale errors"
+                        " (default 0)")
     m = r.add_argument_group("sensor and actuation models (default: realistic)")
     m.add_argument("--ideal", action="store_true",
                    help="the paper's simulator: exact scanner at the robot centre (0.01 m noise, no return = 3.5), "
@@ -77,7 +79,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "tracker can follow several robots.")
     c.add_argument("--world", default="stage2", help="shipped world name or YAML path (default stage2)")
     c.add_argument("--robot", type=_robot_marker, action="append", required=True, metavar="ID=NAMESPACE",
-                   help="a robot's marker id and namespace (repeatable, as the tracker's --robot), e.g. --robot 0=tb3_1 --robot 1=tb3_2")
+                   help="a robot's marker id and namespace (repeatable, as the tracker's --robot),"
+                        " e.g. --robot 0=tb3_1 --robot 1=tb3_2")
     c.add_argument("--speed", type=float, default=1.0, help="simulation speed factor (match the robots')")
     c.add_argument("--seed", type=int, default=0)
     _add_camera_args(c)

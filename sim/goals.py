@@ -26,7 +26,7 @@ class GoalSampler:
     BATCH = 64
     MAX_EMPTY_BATCHES = 50
 
-    def __init__(self, world: "World", start=None, min_start_distance: float = MIN_GOAL_DISTANCE):
+    def __init__(self, world: World, start=None, min_start_distance: float = MIN_GOAL_DISTANCE):
         self.world = world
         region = world.training_goals
         self.low = np.array([region.xmin, region.ymin])

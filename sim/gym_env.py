@@ -26,7 +26,7 @@ class TurtleBot3NavEnv(gym.Env):
 
     def __init__(
         self,
-        world: "World | str" = "stage2",
+        world: World | str = "stage2",
         task: TaskConfig | None = None,
         realism: Realism | None = None,
         eval_mode: bool = False,

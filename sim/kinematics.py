@@ -46,7 +46,7 @@ class Realism(FrozenConfig):
     latency: float = Field(0.0, ge=0, le=1.0)  # s from a command's arrival to its taking effect (at most one step)
 
     @classmethod
-    def realistic(cls, latency: float = 0.05) -> "Realism":
+    def realistic(cls, latency: float = 0.05) -> Realism:
         """The real Burger as far as it is modelled: firmware clamping, acceleration limits, motor noise and
         a command latency (0.05 s: Zenoh bridge, DDS and the OpenCR's serial link; 0-0.2 s in the robustness
         benchmark)."""

@@ -69,17 +69,17 @@ class LidarModel(FrozenConfig):
     driver: Driver | None = None  # how no return is published: None (ideal: range_max), "lds01" (0.0), "rep117" (inf)
 
     @model_validator(mode="after")
-    def _range_limits_in_order(self) -> "LidarModel":
+    def _range_limits_in_order(self) -> LidarModel:
         if not self.range_min < self.range_max:
             raise ValueError(f"range_min ({self.range_min}) must be below range_max ({self.range_max})")
         return self
 
     @classmethod
-    def ideal(cls) -> "LidarModel":
+    def ideal(cls) -> LidarModel:
         return cls()
 
     @classmethod
-    def realistic(cls, driver: str = "lds01") -> "LidarModel":
+    def realistic(cls, driver: str = "lds01") -> LidarModel:
         return cls(noise_fraction=0.035, dropout=0.01, glancing_dropout=0.5, mount_x=-0.032, sweep_time=0.2,
                    driver=driver)
 
@@ -108,7 +108,7 @@ class LidarModel(FrozenConfig):
     def has_dropout(self) -> bool:
         return self.dropout > 0 or self.glancing_dropout > 0
 
-    def scaled(self, noise: float = 1.0, dropout: float | None = None) -> "LidarModel":
+    def scaled(self, noise: float = 1.0, dropout: float | None = None) -> LidarModel:
         """This model with its noise multiplied by ``noise`` and (if given) the base dropout replaced."""
         return self.replace(noise_sigma=self.noise_sigma * noise, noise_fraction=self.noise_fraction * noise,
                             dropout=self.dropout if dropout is None else dropout)
@@ -173,7 +173,7 @@ class LidarModel(FrozenConfig):
 LDS01 = LidarModel.ideal()
 
 
-def sense(obstacles: "Obstacles", beam_poses: np.ndarray, lidar: LidarModel, beams: np.ndarray | None = None,
+def sense(obstacles: Obstacles, beam_poses: np.ndarray, lidar: LidarModel, beams: np.ndarray | None = None,
           noise: np.ndarray | None = None, dropout: np.ndarray | None = None,
           spread: np.ndarray | None = None) -> np.ndarray:
     """Published ranges (N, K) float32 of beams ``beams`` (K,) (default all), each cast from the robot pose
@@ -220,7 +220,7 @@ def sweep_poses(poses: np.ndarray, v: np.ndarray, w: np.ndarray, lags: np.ndarra
 
 
 def scan(
-    world: "World | Obstacles",
+    world: World | Obstacles,
     poses: np.ndarray,
     rng: np.random.Generator | None = None,
     lidar: LidarModel = LDS01,

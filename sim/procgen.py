@@ -38,7 +38,7 @@ WALL = 0.15  # m, outer wall thickness
 CORNER_INSET = (0.45, 0.8)  # m from each wall, where the evaluation goals sit
 
 
-def generate(seed: "int | tuple[int, ...] | np.random.SeedSequence", name: str | None = None) -> World:
+def generate(seed: int | tuple[int, ...] | np.random.SeedSequence, name: str | None = None) -> World:
     """A valid random arena for ``seed`` (retries inside the seed's own stream until one is connected)."""
     seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     rng = np.random.default_rng(seq)

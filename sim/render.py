@@ -61,7 +61,7 @@ class RenderOptions(FrozenConfig):
     shadow: ShadowBand | None = None
 
     @model_validator(mode="after")
-    def _plate_holds_the_marker(self) -> "RenderOptions":
+    def _plate_holds_the_marker(self) -> RenderOptions:
         if self.plate_size < self.marker_size:
             raise ValueError(f"plate_size ({self.plate_size}) must be at least marker_size ({self.marker_size})")
         return self

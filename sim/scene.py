@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-
 from pydantic import Field
 from scipy.interpolate import RectBivariateSpline
 

@@ -44,7 +44,7 @@ class BatchedNavEnv:
 
     def __init__(
         self,
-        world: "World | str",
+        world: World | str,
         n_envs: int = 1,
         task: TaskConfig | None = None,
         seed: int = 0,
@@ -231,7 +231,8 @@ class BatchedNavEnv:
     def step(self, actions):
         """Advance every copy one control step; copies whose episode ended start their next one.
         ``info``: ``final_obs`` (N, 26) the observations this step produced (before any auto-reset),
-        ``outcome`` (N,) int8 (``RUNNING`` or an :attr:`domain.task.Outcome.code`), ``pose`` (N, 3) where the step left each robot."""
+        ``outcome`` (N,) int8 (``RUNNING`` or an :attr:`domain.task.Outcome.code`), ``pose`` (N, 3) where the step
+        left each robot."""
         actions = self._check_actions(actions)
         noise = self._step_noise.next()
         motor = noise[:, self._lidar_width :] if self.realism.motor_noise else None

@@ -75,11 +75,11 @@ class OdometryModel(FrozenConfig):
     slip_noise: float = Field(0.0, ge=0, lt=0.5)  # std of each wheel's relative travel error per physics tick (1/30 s)
 
     @classmethod
-    def ideal(cls) -> "OdometryModel":
+    def ideal(cls) -> OdometryModel:
         return cls()
 
     @classmethod
-    def realistic(cls, wheel_scale_error: float = 0.01, slip_noise: float = 0.02) -> "OdometryModel":
+    def realistic(cls, wheel_scale_error: float = 0.01, slip_noise: float = 0.02) -> OdometryModel:
         return cls(wheel_scale_error=wheel_scale_error, slip_noise=slip_noise)
 
     @property
@@ -231,7 +231,8 @@ class VirtualRobot:
         v, w = drive.apply(np.array([command[0]], dtype=float), np.array([command[1]], dtype=float), noise)
         return float(v[0]), float(w[0])
 
-    def _odometry(self, pose: tuple[float, float, float], v: float, w: float, dt: float) -> tuple[float, float, float, float, float]:
+    def _odometry(self, pose: tuple[float, float, float], v: float, w: float,
+                  dt: float) -> tuple[float, float, float, float, float]:
         """Odometry pose and twist after the wheels drove (v, w) for ``dt``, as the encoders report it."""
         half = w * self.realism.wheel_separation / 2
         travel = np.array([v + half, v - half]) * dt * self.wheel_scale  # right, left

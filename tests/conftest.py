@@ -10,7 +10,6 @@ import random
 import sys
 
 import pytest
-
 from helpers import TOKEN
 
 pytest_plugins = ["web_stack"]

@@ -3,8 +3,9 @@ waits are helpers.wait_until with ``check=pipe.check_alive``, so they fail at on
 
 from __future__ import annotations
 
-from arena.pipeline import Pipeline
 from helpers import wait_until
+
+from arena.pipeline import Pipeline
 
 
 def start_next_trial(pipe: Pipeline, session_id: int, timeout: float = 60.0) -> dict:

@@ -13,6 +13,7 @@ import subprocess
 import tempfile
 import uuid
 from pathlib import Path
+
 from helpers import free_port
 
 PG_BIN = Path(os.environ.get("ARENA_PG_BIN", "/usr/lib/postgresql/15/bin"))

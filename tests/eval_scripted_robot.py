@@ -1,7 +1,8 @@
 """A scripted robot + agent for the runner tests, on its own Zenoh session: it publishes poses (tracked_pose
 and odom) and scans on a clock that runs ``speed`` times faster than the wall clock, drives toward the goal
 it is sent (publishing a cmd_vel per step, as an agent does), obeys {"command": "stop"}, answers the sim
-reset queryable (with a reset event, as the virtual robot does) and holds an agent liveliness token. ``behaviour`` picks how the trial goes wrong.
+reset queryable (with a reset event, as the virtual robot does) and holds an agent liveliness token.
+``behaviour`` picks how the trial goes wrong.
 Its cmd_vel says what it does: forward (0.15 m/s) while it drives or pushes, zero while it stands."""
 
 from __future__ import annotations

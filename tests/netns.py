@@ -57,7 +57,7 @@ class Star:
         i = self.leaves[leaf]
         return f"ar{self.tag}h{i}", f"ar{self.tag}l{i}"
 
-    def __enter__(self) -> "Star":
+    def __enter__(self) -> Star:
         _ip("netns", "add", self.hub)
         _ip("-n", self.hub, "link", "set", "lo", "up")
         return self

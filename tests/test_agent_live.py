@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 import torch
+from helpers import shipped_model
 
 from agent.live import LivePolicy, observed_ranges, state_vector
 from agent.model_file import action_spec, load_model, observation_spec, save_model
 from agent.networks import PAPER_NETWORK, build_q_network
-from helpers import shipped_model
 from domain.task import TaskConfig
 from domain.world import load_world
 from sim import kinematics, lidar

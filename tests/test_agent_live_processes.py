@@ -8,9 +8,9 @@ import threading
 import time
 
 import pytest
+from helpers import PYTHON, REPO, wait_until
 
 from arena.processes import ProcessGroup, arena_argv
-from helpers import PYTHON, REPO, wait_until
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import decode_json, subscribe

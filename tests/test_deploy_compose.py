@@ -15,14 +15,13 @@ from pathlib import PurePosixPath
 
 import pytest
 import yaml
+from helpers import REPO
 from sqlalchemy.engine import make_url
 
 from arena.cli import build_parser
 from evaluation.db import create_engine
 from evaluation.settings import Settings
 from wire import keys
-
-from helpers import REPO
 
 COMPOSE = REPO / "docker-compose.yml"
 ROUTER = "tcp/router:7447"

@@ -7,9 +7,9 @@ import queue
 import time
 
 import pytest
+from helpers import free_port, shipped_model, wait_until
 
 from arena.pipeline import Pipeline
-from helpers import free_port, shipped_model, wait_until
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import subscribe

@@ -14,10 +14,10 @@ import cv2
 import numpy as np
 import pytest
 import zenoh
-
-from arena.pipeline import Pipeline
 from e2e_helpers import finished_trials, start_next_trial
 from helpers import free_port, shipped_model, wait_until
+
+from arena.pipeline import Pipeline
 from wire import codecs, keys
 from wire.codecs import DecodeError
 from wire.session import open_session

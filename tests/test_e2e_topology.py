@@ -10,10 +10,10 @@ import time
 
 import numpy as np
 import yaml
-
-from arena.pipeline import Pipeline, RobotSpec
 from e2e_helpers import finished_trials, start_next_trial
 from helpers import free_port, shipped_model, wait_until
+
+from arena.pipeline import Pipeline, RobotSpec
 from domain.world import WORLDS_DIR
 
 WORLD = "stage1"
@@ -86,8 +86,8 @@ def test_router_topology_two_robots_one_tracker_survives_a_router_restart(zenoh_
 
         pipe.group.kill(pipe.live.pop("router"))
         for trial_id in cut.values():
-            wait_until(lambda: pipe.api.get(f"/api/trials/{trial_id}")["outcome"], 10, f"trial {trial_id} to be ended",
-                       period=0.2, check=pipe.check_alive)
+            wait_until(lambda trial_id=trial_id: pipe.api.get(f"/api/trials/{trial_id}")["outcome"], 10,
+                       f"trial {trial_id} to be ended", period=0.2, check=pipe.check_alive)
         time.sleep(1.0)
         before = _pose_stamps(pipe)
         pipe.start_router(router_port)
@@ -101,7 +101,7 @@ def test_router_topology_two_robots_one_tracker_survives_a_router_restart(zenoh_
             start_next_trial(pipe, sid)  # the interrupted slot again; the service then runs the rest of the plan
         successes = 0
         for own, other in (ROBOTS, ROBOTS[::-1]):
-            trials = wait_until(lambda: finished_trials(pipe, sessions[own.namespace]), 240,
+            trials = wait_until(lambda own=own: finished_trials(pipe, sessions[own.namespace]), 240,
                                 f"the session of {own.namespace} to finish", period=0.5, check=pipe.check_alive)
             first = cut[own.namespace]
             assert {t["id"]: t["outcome"] for t in trials if t["outcome"] not in VALID} == {first: "interrupted"}

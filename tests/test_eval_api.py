@@ -10,15 +10,15 @@ from contextlib import ExitStack
 
 import pytest
 from fastapi.testclient import TestClient
+from helpers import TOKEN
 
+from domain.world import load_world
 from evaluation.app import app_factory
 from evaluation.auth import TokenFileError
 from evaluation.runner_protocol import RunnerError
 from evaluation.schemas import Pose, Sample, SessionOut, Slot, TrialOut
 from evaluation.settings import Settings
 from evaluation.store import Store
-from helpers import TOKEN
-from domain.world import load_world
 
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 LOCAL = ("127.0.0.1", 40000)
@@ -48,7 +48,10 @@ class StoreRunner:
 
 
 def app(store: Store, tmp_path, runner=None, **settings):
-    settings = Settings(data_dir=tmp_path, token=TOKEN, static_dir=None) if not settings else Settings(data_dir=tmp_path, **settings)
+    if not settings:
+        settings = Settings(data_dir=tmp_path, token=TOKEN, static_dir=None)
+    else:
+        settings = Settings(data_dir=tmp_path, **settings)
     return app_factory(settings, runner=runner, store=store)
 
 

@@ -9,13 +9,13 @@ from pathlib import Path
 import httpx
 import pytest
 from fastapi.testclient import TestClient
+from helpers import TOKEN, free_port
 from pydantic import ValidationError
 
 from evaluation.app import app_factory
 from evaluation.client import ApiError, EvaluationClient
 from evaluation.schemas import AbortRequest, OperatorAction, OutcomeOverride, Pose, Sample, SessionCreate, Slot
 from evaluation.settings import Settings
-from helpers import TOKEN, free_port
 
 
 @pytest.fixture

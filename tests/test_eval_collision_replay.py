@@ -6,7 +6,6 @@ from __future__ import annotations
 import sys
 
 import pytest
-
 from helpers import REPO, shipped_model
 
 if str(REPO) not in sys.path:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import pytest
 import schemathesis
+from helpers import TOKEN
 from hypothesis import HealthCheck, settings
 from schemathesis.config import SchemathesisConfig
 from schemathesis.specs.openapi.checks import positive_data_acceptance
@@ -17,7 +18,6 @@ from evaluation.app import app_factory
 from evaluation.schemas import Plan, Point, Pose, Sample, SessionCreate, Slot
 from evaluation.settings import Settings
 from evaluation.store import Store
-from helpers import TOKEN
 
 # Examples and fuzzing (valid and invalid data); the coverage phase takes minutes to generate its cases.
 # Extra query parameters are off: schemathesis can generate one whose value serialises to nothing (an empty

@@ -11,9 +11,9 @@ import time
 import httpx
 import pytest
 import uvicorn
+from eval_scripted_robot import ScriptedRobot
 from httpx_sse import connect_sse
 
-from eval_scripted_robot import ScriptedRobot
 from evaluation.app import app_factory
 from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig

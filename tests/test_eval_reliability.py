@@ -19,12 +19,12 @@ from pathlib import Path
 
 import httpx
 import pytest
+from helpers import free_port
 
+from arena.processes import terminate
 from evaluation.models import Outcome
 from evaluation.schemas import Pose, Sample, Slot
 from evaluation.store import Store
-from arena.processes import terminate
-from helpers import free_port
 
 
 def listening_addresses(port: int) -> set[str]:

@@ -6,8 +6,8 @@ import math
 import time
 
 import pytest
-
 from eval_scripted_robot import ScriptedRobot
+
 from domain.robot import FOOTPRINT_RADIUS
 from domain.world import load_world, parse_world
 from evaluation.outcomes import TrialRules, judge_scan

@@ -6,9 +6,9 @@ from __future__ import annotations
 import time
 
 import pytest
+from helpers import REPO
 
 from arena.processes import ProcessGroup, arena_argv
-from helpers import REPO
 from domain.world import load_world
 from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig

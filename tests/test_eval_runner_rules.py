@@ -9,9 +9,21 @@ import numpy as np
 import pytest
 
 from domain.robot import FOOTPRINT_RADIUS, TRACKER_MARGIN
-from evaluation.outcomes import (FOOTPRINT_COLLISION, GOAL_REACHED, OUT_OF_BOUNDS, SCAN_COLLISION, STALL, TIMED_OUT,
-                                 StallWatch, TrialRules, judge_footprint, judge_pose, judge_scan, nearest_return)
 from domain.world import Bounds, load_world
+from evaluation.outcomes import (
+    FOOTPRINT_COLLISION,
+    GOAL_REACHED,
+    OUT_OF_BOUNDS,
+    SCAN_COLLISION,
+    STALL,
+    TIMED_OUT,
+    StallWatch,
+    TrialRules,
+    judge_footprint,
+    judge_pose,
+    judge_scan,
+    nearest_return,
+)
 from evaluation.schemas import Point, Pose, TrialOut
 from evaluation.store import now
 from evaluation.trial_watch import TrialWatch

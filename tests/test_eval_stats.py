@@ -85,7 +85,8 @@ def test_csv_table_carries_the_raw_numbers():
 
 
 def test_latex_table_is_booktabs_and_escapes_user_text():
-    result = stats.compute([trial("success", world="lab_arena#1", algorithm="dqn&co"), trial("success", world="lab_arena#1", algorithm="dqn&co", time=34.0)])
+    result = stats.compute([trial("success", world="lab_arena#1", algorithm="dqn&co"),
+                            trial("success", world="lab_arena#1", algorithm="dqn&co", time=34.0)])
     tex = table_export.to_latex(result)
     assert all(rule in tex for rule in (r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}{llrrrrrrrr}"))
     assert r"lab\_arena\#1 & DQN\&CO & 2 & 2 & 100.0 (34.2--100.0) & 32.0 $\pm$ 2.8" in tex

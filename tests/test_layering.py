@@ -8,7 +8,6 @@ import json
 import subprocess
 
 import pytest
-
 from helpers import PYTHON, REPO
 
 LINT = ("import sys; from importlinter.cli import lint_imports; "

@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from domain.geometry import Obstacles
-from domain.geometry import wrap_angle
+from domain.geometry import Obstacles, wrap_angle
 from domain.scan import OBSERVED_BEAMS
 from domain.world import load_world, parse_world
 from sim.kinematics import Drive, Realism, integrate

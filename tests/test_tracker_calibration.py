@@ -182,7 +182,8 @@ def test_floor_file_round_trip_and_bad_files(overhead, tmp_path):
     loaded = load_floor(path)
     assert np.allclose(loaded.homography, cal.homography) and loaded.world == "stage2"
     assert np.allclose(loaded.normalised_homography(renderer.camera), cal.normalised_homography())
-    other = CameraInfo(renderer.camera.width, renderer.camera.height, renderer.camera.K * [[1.01], [1.01], [1]], renderer.camera.D)
+    camera = renderer.camera
+    other = CameraInfo(camera.width, camera.height, camera.K * [[1.01], [1.01], [1]], camera.D)
     with pytest.raises(CalibrationError, match="another camera model"):
         loaded.normalised_homography(other)
     data = yaml.safe_load(path.read_text())

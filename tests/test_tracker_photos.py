@@ -13,8 +13,8 @@ import sys
 import cv2
 import numpy as np
 import pytest
-
 from helpers import REPO, SHARED
+
 from tracker.photo_detector import detect_markers
 
 if str(REPO) not in sys.path:

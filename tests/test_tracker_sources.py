@@ -14,8 +14,8 @@ import time
 import cv2
 import numpy as np
 import pytest
-
 from helpers import wait_until
+
 from tracker.sources import CORRUPT, DISCONNECTED, MALFORMED, TRUNCATED, WRONG_SIZE, SourceError, open_source
 
 W, H = 64, 48

@@ -10,13 +10,13 @@ from contextlib import ExitStack
 
 import pytest
 from fastapi.testclient import TestClient
+from helpers import TOKEN
 
 from agent.metrics import EpisodeRecord, MetricsLog
 from evaluation.app import app_factory
 from evaluation.schemas import Plan, Point, Pose, Sample, SessionCreate, Slot
 from evaluation.settings import RUNS_ENV, Settings
 from evaluation.store import Store
-from helpers import TOKEN
 from web.routes import plotly_bundle
 
 LOCAL, REMOTE = ("127.0.0.1", 40000), ("192.0.2.7", 40000)

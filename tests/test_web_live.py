@@ -10,8 +10,8 @@ import threading
 import time
 
 import pytest
-
 from web_stack import NS, lan_address, needs_chromium, screenshot
+
 from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import subscribe

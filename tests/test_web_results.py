@@ -9,12 +9,12 @@ import math
 import random
 
 import pytest
+from web_stack import SCREENSHOTS, needs_chromium, screenshot
 
 from agent.metrics import EpisodeRecord, MetricsLog
-from evaluation.schemas import Pose, Sample, Slot
 from domain.stats import wilson_interval
+from evaluation.schemas import Pose, Sample, Slot
 from evaluation.store import Store
-from web_stack import SCREENSHOTS, needs_chromium, screenshot
 
 pytestmark = needs_chromium
 expect = pytest.importorskip("playwright.sync_api").expect

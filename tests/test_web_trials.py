@@ -4,7 +4,6 @@ the service drives the virtual robot (a scripted agent steering it) and the tria
 from __future__ import annotations
 
 import pytest
-
 from web_stack import NS, needs_chromium, screenshot
 
 pytestmark = needs_chromium

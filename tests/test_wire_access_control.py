@@ -8,8 +8,8 @@ import time
 
 import pytest
 import zenoh
-
 from helpers import REPO
+
 from wire import codecs, keys
 from wire.session import ZenohOptions, open_session
 from wire.subscriber import subscribe
@@ -98,7 +98,8 @@ def tls_router(zenoh_ports, tmp_path):
 
 def _tls_client(work, endpoint: str, role: str):
     """The example client config with ``role``'s certificate (as a lab would copy it per role)."""
-    conf = (work / "client-tls-agent.json5").read_text().replace("agent-key.pem", f"{role}-key.pem").replace("agent.pem", f"{role}.pem")
+    conf = (work / "client-tls-agent.json5").read_text()
+    conf = conf.replace("agent-key.pem", f"{role}-key.pem").replace("agent.pem", f"{role}.pem")
     conf = conf.replace('"certs/', f'"{work}/certs/')
     path = work / f"client-tls-{role}.json5"
     path.write_text(conf)

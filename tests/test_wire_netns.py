@@ -5,14 +5,13 @@ TurtleBot3's); restoring it lets commands and tracked poses through again."""
 
 from __future__ import annotations
 
-import queue
 import time
 
-import pytest
-
 import netns
-from arena.processes import ProcessGroup, arena_argv
+import pytest
 from helpers import PYTHON
+
+from arena.processes import ProcessGroup, arena_argv
 
 REASON = netns.available()
 pytestmark = pytest.mark.skipif(REASON is not None, reason=str(REASON))

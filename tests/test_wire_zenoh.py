@@ -8,15 +8,16 @@ import subprocess
 import time
 
 import pytest
-
 from helpers import PYTHON, REPO
+
 from wire import codecs, keys
 from wire.session import ZenohOptions, build_config, open_session
 from wire.subscriber import MalformedCounter, subscribe
 
 
 def test_two_processes_exchange_cmd_vel_and_scan(zenoh_ports):
-    proc = subprocess.Popen([PYTHON, str(REPO / "tests/procs/scan_echo.py"), "tb3_1"], stdout=subprocess.PIPE, text=True, cwd=REPO)
+    proc = subprocess.Popen([PYTHON, str(REPO / "tests/procs/scan_echo.py"), "tb3_1"],
+                            stdout=subprocess.PIPE, text=True, cwd=REPO)
     try:
         assert proc.stdout.readline().strip() == "ready"
         session = open_session()

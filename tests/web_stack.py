@@ -16,9 +16,9 @@ from pathlib import Path
 
 import httpx
 import pytest
+from helpers import PYTHON, REPO, free_port
 
 from arena.processes import terminate
-from helpers import PYTHON, REPO, free_port
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

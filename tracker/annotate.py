@@ -40,7 +40,7 @@ class Annotator:
     def draw(self, image: np.ndarray, poses: list[RobotPose]) -> np.ndarray:
         """Draw ``poses`` on a copy of ``image``, append it to the video and return it."""
         canvas = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
-        floor, h = self.pipeline.floor, self.pipeline.config.marker_height
+        floor = self.pipeline.floor
         lost = []
         for p in poses:
             trail = self._trails.setdefault(p.namespace, deque(maxlen=self._trail))

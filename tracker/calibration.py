@@ -111,7 +111,7 @@ class FloorCalibration:
         Path(path).write_text(header + body)
 
     @classmethod
-    def load(cls, path: str | Path) -> "FloorCalibration":
+    def load(cls, path: str | Path) -> FloorCalibration:
         data = read_yaml(path, CalibrationError)
         try:
             camera = CameraInfo.from_ros(data, source=str(path))

@@ -45,7 +45,7 @@ class CharucoBoardSpec(FrozenConfig):
     dictionary: str = "DICT_5X5_100"
 
     @model_validator(mode="after")
-    def _markers_fit(self) -> "CharucoBoardSpec":
+    def _markers_fit(self) -> CharucoBoardSpec:
         if not self.marker_size < self.square_size:
             raise ValueError(f"marker size must be smaller than the square size, got marker {self.marker_size} m, "
                              f"square {self.square_size} m")

@@ -82,8 +82,7 @@ def _rows(path: Path, required: list[str]):
             missing = [c for c in required if c not in (reader.fieldnames or [])]
             if missing:
                 raise ValueError(f"{path}: missing column(s) {', '.join(missing)} (expected {', '.join(required)})")
-            for line, row in enumerate(reader, start=2):
-                yield line, row
+            yield from enumerate(reader, start=2)
     except OSError as exc:
         raise FileNotFoundError(f"{path}: cannot read: {exc.strerror}") from None
 

@@ -136,7 +136,7 @@ class FrameSource(ABC):
     def ended(self) -> bool:
         """True once a recording is exhausted or the source is closed."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - an optional hook: sources with nothing to release keep this no-op
         """Release the device, file or subscription (idempotent)."""
 
     def status(self) -> SourceStatus:
@@ -167,7 +167,7 @@ class FrameSource(ABC):
             if frame is not None:
                 yield frame
 
-    def __enter__(self) -> "FrameSource":
+    def __enter__(self) -> FrameSource:
         return self
 
     def __exit__(self, *exc) -> None:

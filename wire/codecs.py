@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
@@ -19,7 +19,7 @@ class DecodeError(ValueError):
     """A payload that is not a valid CDR message of the expected type."""
 
 
-@lru_cache(maxsize=None)
+@cache
 def typestore(store: Stores = Stores.ROS2_HUMBLE):
     return get_typestore(store)
 
@@ -126,7 +126,8 @@ def encode_pose_stamped(x: float, y: float, yaw: float, t: float, frame_id: str 
 def decode_pose_stamped(payload: bytes) -> Pose2DStamped:
     msg = decode(payload, POSE_STAMPED)
     p = msg.pose.position
-    out = Pose2DStamped(float(p.x), float(p.y), yaw_from_quaternion(msg.pose.orientation), seconds(msg.header.stamp), msg.header.frame_id)
+    out = Pose2DStamped(float(p.x), float(p.y), yaw_from_quaternion(msg.pose.orientation), seconds(msg.header.stamp),
+                        msg.header.frame_id)
     _finite(out.x, out.y, out.yaw)
     return out
 
@@ -146,7 +147,8 @@ class Odom2D:
     t: float
 
 
-def encode_odom(x: float, y: float, yaw: float, v: float, w: float, t: float, frame_id: str = "odom", child_frame_id: str = "base_footprint") -> bytes:
+def encode_odom(x: float, y: float, yaw: float, v: float, w: float, t: float, frame_id: str = "odom",
+                child_frame_id: str = "base_footprint") -> bytes:
     cov = np.zeros(36, dtype=np.float64)
     pose = _t("geometry_msgs/msg/PoseWithCovariance")(pose=_pose(x, y, yaw), covariance=cov)
     twist = _t("geometry_msgs/msg/TwistWithCovariance")(

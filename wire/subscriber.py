@@ -11,7 +11,8 @@ import json
 import logging
 import threading
 from collections import Counter
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import zenoh
 

@@ -6,8 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, HTTPException, Query, status
 
-from evaluation.api.deps import (READ, READ_NO_QUERY, WRITE, OptionalRunnerDep, RunnerDep, SessionId, SettingsDep,
-                                 StoreDep, errors)
+from evaluation.api.deps import READ, READ_NO_QUERY, WRITE, OptionalRunnerDep, RunnerDep, SessionId, SettingsDep, StoreDep, errors
 from evaluation.api.query import Page, SessionQuery
 from evaluation.schemas import EventOut, OperatorAction, SessionCreate, SessionOut, Slot, TrialOut, TrialStart
 from evaluation.worlds import resolve_plan

@@ -90,8 +90,10 @@ def upgrade() -> None:
 
     for table, columns in (
         ("trajectory_samples", [sa.Column("x", sa.Double(), nullable=False), sa.Column("y", sa.Double(), nullable=False),
-                                sa.Column("yaw", sa.Double(), nullable=False), sa.Column("source", sa.String(32), nullable=False)]),
-        ("trial_messages", [sa.Column("topic", sa.String(64), nullable=False), sa.Column("msgtype", sa.String(100), nullable=False),
+                                sa.Column("yaw", sa.Double(), nullable=False),
+                                sa.Column("source", sa.String(32), nullable=False)]),
+        ("trial_messages", [sa.Column("topic", sa.String(64), nullable=False),
+                            sa.Column("msgtype", sa.String(100), nullable=False),
                             sa.Column("data", sa.LargeBinary(), nullable=False)]),
     ):
         op.create_table(
