@@ -11,7 +11,6 @@ to choose.
 from __future__ import annotations
 
 import re
-import shutil
 from pathlib import Path
 
 from agent.eval_jobs import Job, pooled, run_jobs
@@ -55,7 +54,22 @@ def select_command(args) -> int:
         mark = "  <- best" if path == best else ""
         print(f"{episodes:>10d} {100 * row['success_rate']:7.1f}% {row['collisions']:>10d} {row['timeouts']:>8d}{mark}")
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(best, args.out)
-        print(f"copied {best} to {args.out}")
+        chosen = next(row for _, path, row in scored if path == best)
+        record_selection(best, Path(args.out), {
+            "snapshot": best.name,
+            "by": f"arena select {run} --worlds {args.worlds} --trials {args.trials} --from-episode {args.from_episode}",
+            "candidates": [episodes for episodes, _, _ in scored],
+            "validation": f"{args.worlds}: {chosen['trials']} trials per snapshot, realistic models, default jitter",
+            "validation_success_rate": round(chosen["success_rate"], 4),
+        })
+        print(f"copied {best} to {args.out} (metadata 'selected' says how it was chosen)")
     return 0
+
+
+def record_selection(snapshot: Path, out: Path, selected: dict) -> None:
+    """Copy ``snapshot`` to ``out`` with ``selected`` in its metadata, so the file says how it was chosen."""
+    from agent.model_file import load_model, save_model
+
+    model = load_model(snapshot)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_model(out, model.network, {**model.metadata, "selected": selected})

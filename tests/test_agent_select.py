@@ -37,7 +37,14 @@ def test_the_best_snapshot_wins_and_is_copied(run, tmp_path, capsys):
     out = tmp_path / "chosen.pt"
     assert main(["select", str(run), "--worlds", "stage1", "--trials", "1", "--processes", "1", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "<- best" in printed and out.read_bytes() == best.read_bytes()
+    assert "<- best" in printed
+    copied, original = load_model(out), load_model(best)
+    assert all(torch.equal(a, b) for a, b in zip(copied.network.state_dict().values(),
+                                                  original.network.state_dict().values(), strict=True))
+    selected = copied.metadata["selected"]
+    assert selected["snapshot"] == best.name and selected["by"].startswith(f"arena select {run} --worlds stage1")
+    assert selected["validation_success_rate"] == round(top / scored[0][2]["trials"], 4)
+    assert {k: v for k, v in copied.metadata.items() if k != "selected"} == original.metadata
 
 
 def test_a_run_without_snapshots_is_one_clear_line(tmp_path, capsys):
