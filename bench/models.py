@@ -7,7 +7,9 @@ the stage models on their own world in the ideal simulator with the old +-0.05 m
 figure this table used to show. Targets (issue: real-world validity): ``ddqn_general`` >= 97 % over the
 held-out set (20 generated worlds + stage1-4) and >= 99 % on each of stage1-3.
 
-    python bench/models.py [--trials 25] [--processes 2]
+    python bench/models.py [--trials 25] [--processes 2] [--also LABEL=MODEL_FILE ...]
+
+``--also`` adds rows for model files that are not shipped (e.g. an earlier training run's choice), to compare.
 """
 
 from __future__ import annotations
@@ -43,26 +45,32 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--trials", type=int, default=25, help="trials per goal (default 25)")
     parser.add_argument("--processes", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument("--also", action="append", default=[], metavar="LABEL=MODEL_FILE",
+                        help="an extra, unshipped model to compare (repeatable)")
     args = parser.parse_args()
+    extra = dict(item.split("=", 1) for item in args.also)
+    models = MODELS + list(extra.values())
     generated = [str(p) for p in held_out_paths()]
     worlds = STAGES + generated
-    jobs = [Job(m, w, args.trials) for m in MODELS for w in worlds]
+    jobs = [Job(m, w, args.trials) for m in models for w in worlds]
     ideal = [Job(m, m.split("_")[1], args.trials, Conditions(ideal=True), OLD_JITTER) for m in MODELS[:6]]
     results = run_jobs(jobs + ideal, args.processes)
     by = {(j.model, j.world): r for j, r in zip(jobs, results)}
     ideal_by = {j.model: r for j, r in zip(ideal, results[len(jobs):])}
 
     rows, verdicts, commands = [], [], []
-    for m in MODELS:
+    labels = {**{m: m for m in MODELS}, **{path: label for label, path in extra.items()}}
+    for m in models:
         meta = load_model(m).metadata
         gen = pooled([by[m, w] for w in generated])
         held = pooled([by[m, w] for w in worlds])
         own = meta["world"]
-        rows.append([m, own, *(pct(by[m, s]) for s in STAGES), pct(gen), pct_ci(held), held["collisions"],
+        rows.append([labels[m], own, *(pct(by[m, s]) for s in STAGES), pct(gen), pct_ci(held), held["collisions"],
                      held["timeouts"], pct(ideal_by[m]) if m in ideal_by else "-",
                      f"{meta['training']['episodes']} / {meta['training']['env_steps'] / 1e6:.2f} M / "
                      f"{meta['training']['wall_s'] / 60:.0f} min"])
-        commands.append(f"    {meta['training']['command']}")
+        if m in MODELS:
+            commands.append(f"    {meta['training']['command']}")
         print(" | ".join(str(c) for c in rows[-1]), flush=True)
     g = "ddqn_general"
     held = pooled([by[g, w] for w in worlds])
@@ -81,10 +89,14 @@ def main() -> None:
             "model in the paper's ideal simulator on the world it was trained on, with the old +-0.05 m / "
             "+-0.1 rad jitter (what this table showed before; only there do the stage models look perfect). "
             "No model was trained on any held-out world; the stage models were trained on one stage each "
-            "(their own column is not held out for them).\n\n"
+            "(their own column is not held out for them). Since 859f887 the generated worlds hold *pockets* (two or "
+            "three boxes joined into an L or a U) and more obstacles on average: figures recorded before that "
+            "(94.2 % for `ddqn_general` over the held-out set) were on easier arenas, not comparable with these.\n\n"
             + table(["model", "trained on", *STAGES, "generated", "held-out set [95 % CI]", "collisions",
                      "timeouts", "ideal, own world", "training (episodes / env steps / wall)"], rows)
             + "\n\n" + "\n".join(verdicts)
+            + (f"\n\nExtra rows (`--also`, not shipped): {', '.join(f'*{k}* = `{v}`' for k, v in extra.items())}."
+               if extra else "")
             + "\n\nTrained one at a time (the general ones two at a time, one core each) on this machine with:\n\n"
             + "\n".join(commands)
             + f"\n\nCommand: `.venv/bin/python bench/models.py --trials {args.trials}`")
