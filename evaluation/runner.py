@@ -28,7 +28,7 @@ from typing import Any
 import zenoh
 
 from domain.world import World
-from evaluation.live import LiveHub
+from evaluation.live_hub import LiveHub
 from evaluation.models import Outcome
 from evaluation.outcomes import AGENT_GONE, NO_POSE, OPERATOR_ABORT, SERVICE_STOPPED, TRACKING_LOST, Ending
 from evaluation.robot_link import ResetError, RobotBus

@@ -6,7 +6,7 @@ finish_trial, add_event). Methods are called from the API's worker threads and m
 the runner drives a trial in its own threads. A runner refusal (robot busy, not at the start, tracker
 lost) is a :class:`RunnerError` and reaches the client as HTTP 409 with its message.
 
-A runner that follows robots also exposes ``hub``, an :class:`evaluation.live.LiveHub` it feeds, which
+A runner that follows robots also exposes ``hub``, an :class:`evaluation.live_hub.LiveHub` it feeds, which
 ``/api/live/*`` (:mod:`evaluation.api.live`) serve; without one those answer 503.
 ``evaluation.runner.create_runner(store, zenoh_options, settings)`` builds the runner for ``arena serve``.
 """

@@ -1,4 +1,4 @@
-"""Live streams (:mod:`evaluation.live`): ``/live/stream`` (SSE) and ``/live/state`` (JSON) over the runner's hub.
+"""Live streams (:mod:`evaluation.live_hub`): ``/live/stream`` (SSE) and ``/live/state`` (JSON) over the runner's hub.
 
 Always mounted; a service without a trial runner, or with a runner that has no live hub, answers 503 saying so.
 """
@@ -13,7 +13,7 @@ from sse_starlette import EventSourceResponse
 
 from evaluation.api.deps import NO_RUNNER, READ, OptionalRunnerDep, errors
 from evaluation.api.query import QueryModel
-from evaluation.live import LiveHub
+from evaluation.live_hub import LiveHub
 from wire.keys import check_namespace
 
 router = APIRouter(prefix="/live", tags=["live"])
@@ -56,7 +56,7 @@ def _namespaces(robot: list[str] | None) -> set[str] | None:
 @router.get("/stream", dependencies=READ, response_class=EventSourceResponse, responses=LIVE_ERRORS)
 async def stream(hub: HubDep, query: Annotated[StreamQuery, Query()],
                  last_event_id: LastEventId = None) -> EventSourceResponse:
-    """Server-sent events of the robots' poses, trails, trials, agents and trackers (see :mod:`evaluation.live`)."""
+    """Server-sent events of the robots' poses, trails, trials, agents and trackers (see :mod:`evaluation.live_hub`)."""
     robots = _namespaces(query.robot)
     return EventSourceResponse(hub.events(robots, query.rate or hub.max_rate, query.scan, last_event_id), ping=15)
 
