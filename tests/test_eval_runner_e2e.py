@@ -17,10 +17,10 @@ from evaluation.schemas import Plan, Point, SessionCreate
 from evaluation.store import Store
 from wire.session import open_session
 
-MODEL = "ddqn_stage1"
-SPEED = "4"  # simulated seconds per wall second
-# stage1's goal (1.5, -1.5): the shipped model, trained in stage1, reaches it on every one of 5 trials of
-# `arena evaluate --model ddqn_stage1 --world stage1` (realistic models, default jitter)
+MODEL = "ddqn_general"  # trained with command latency randomised, as a loaded machine's agent process adds
+SPEED = "2"  # simulated seconds per wall second: at 4 a busy 2-core machine made the agent late enough to graze
+# stage1's goal (1.5, -1.5): the shipped general model reaches it on every one of 10 trials of
+# `arena evaluate --model ddqn_general --world stage1`, at 0.05 s and at 0.2 s command latency
 GOAL = 2
 
 pytestmark = pytest.mark.skipif(not list((REPO / "agent" / "models").glob(f"{MODEL}.*")),
