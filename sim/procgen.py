@@ -113,19 +113,21 @@ def _attempt(rng: np.random.Generator, name: str) -> World | None:
     keep_clear = np.array(markers + [tuple(g) for g in goals])
     needed = np.r_[np.full(len(markers), MARKER_CLEARANCE), np.full(len(goals), GOAL_CLEARANCE)]
     placed = 0
+    goal_cells, xs, ys = _goal_cells(World.model_validate(data), width, height)  # of the accepted arena so far
     for _ in range(int(rng.integers(0, MAX_OBSTACLES + 1))):
         for _ in range(20):
             walls, cylinders = _obstacle(rng, width, height)
             trial = {**data, "walls": data["walls"] + walls, "cylinders": data["cylinders"] + cylinders}
             draft = World.model_validate(trial)
-            if (draft.obstacles.clearance(keep_clear) >= needed).all() \
-                    and _goal_cells(draft, width, height)[0] is not None:
-                data, placed = trial, placed + 1
+            if not (draft.obstacles.clearance(keep_clear) >= needed).all():
+                continue
+            cells = _goal_cells(draft, width, height)[0]
+            if cells is not None:
+                data, placed, goal_cells = trial, placed + 1, cells
                 break
-    data["description"] = f"generated {width} x {height} m arena, {placed} obstacles"
-    goal_cells, xs, ys = _goal_cells(World.model_validate(data), width, height)
     if goal_cells is None:
         return None
+    data["description"] = f"generated {width} x {height} m arena, {placed} obstacles"
     gx, gy = np.meshgrid(xs, ys)
     far = np.all([np.hypot(gx - x, gy - y) >= 1.0 for x, y in goals], axis=0)
     free = np.argwhere(goal_cells & far)

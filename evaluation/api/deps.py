@@ -19,8 +19,7 @@ READ = [Depends(require_read_access)]  # routes with a query model (evaluation.a
 READ_NO_QUERY = [*READ, Depends(no_query)]  # routes that take no query parameter: any is refused
 WRITE = [Depends(require_token), Depends(no_query)]  # no write takes query parameters
 
-NO_RUNNER = ("no trial runner is attached to this service (it was started with --no-runner, or evaluation.runner "
-             "is not installed)")
+NO_RUNNER = "no trial runner is attached to this service (it was started with --no-runner)"
 
 
 class ErrorOut(BaseModel):

@@ -55,21 +55,17 @@ class Page(QueryModel):
     offset: Offset = 0
 
 
-class SessionQuery(QueryModel):
+class SessionQuery(Page):
     world: WorldFilter = None
     algorithm: AlgorithmFilter = None
-    limit: Limit = 1000
-    offset: Offset = 0
 
 
-class TrialQuery(QueryModel):
+class TrialQuery(Page):
     session_id: SessionFilter = None
     world: WorldFilter = None
     algorithm: AlgorithmFilter = None
     outcome: Outcome | None = None
     state: Literal["running", "finished"] | None = None
-    limit: Limit = 1000
-    offset: Offset = 0
 
 
 class TrajectoryQuery(QueryModel):
@@ -84,7 +80,5 @@ class ResultFilter(QueryModel):
     session_id: SessionFilter = None
 
 
-class EventQuery(QueryModel):
+class EventQuery(Page):
     session_id: SessionFilter = None
-    limit: Limit = 1000
-    offset: Offset = 0
