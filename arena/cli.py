@@ -10,7 +10,8 @@ import sys
 from arena import __version__
 
 # Each module exposes register(subparsers); order is the order of `arena --help`.
-COMMAND_MODULES = ["arena.demo", "arena.reproduce", "arena.orchestrate", "sim.cli", "sim.worlds_cli", "agent.cli", "tracker.cli",
+COMMAND_MODULES = ["arena.demo", "arena.reproduce", "arena.study", "arena.orchestrate", "sim.cli", "sim.worlds_cli", "agent.cli",
+                   "tracker.cli",
                    "evaluation.cli", "arena.health"]
 
 
