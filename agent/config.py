@@ -9,11 +9,16 @@
   to 5e-5 over the run, gradient clipping, target copied every 250 updates; trains a stage in minutes.
   (Huber loss was tried and learned far slower with these +200 / -20 rewards: MSE stays.)
 
-``continue_after_goal`` (on in ``paper`` and ``released``, off in ``fast``): a robot that reaches its goal
-starts its next episode where it stands, with a new goal, as in the released code's environment (only a
-collision or a timeout sends it back to the spawn). Off, every episode starts at the spawn like the
-evaluation does; with the fast preset's short budget that gave the more direct paths to the evaluation goals
-(on: 100 % success on stage 1 but twice the path length).
+``continue_after_goal`` (off in every preset): a robot that reaches its goal starts its next episode where it
+stands, with a new goal (only a collision or a timeout sends it back to the spawn), as the TurtleBot3
+machine-learning examples do. Off, the episode ends on arrival and the next starts at the spawn, as in the
+paper's released environment and in the evaluation (on, stage 1 reached 100 % success with the fast
+preset's budget but with twice the path length).
+
+Fidelity of the ``paper`` preset beyond the list above: the episode ending on arrival and timeouts stored
+as non-terminal (:mod:`agent.replay`) follow the released code, which the paper does not describe; the
+epsilon schedule is arena's (the paper states none, the released code decays per gradient step:
+:mod:`agent.exploration`).
 
 * ``general``: for arenas the policy never saw. ``world = "generated"``: episodes in procedurally generated
   arenas (``sim.procgen``, a fresh arena every few hundred steps, random starts and headings), the realistic
@@ -125,13 +130,13 @@ def preset_config(preset: str, *, algo: str, world: str, episodes: int | None = 
         raise ValueError(f"unknown preset {preset!r}: expected one of {', '.join(PRESETS)}")
     episodes = episodes or default_episodes(preset, world)
     paper = TrainConfig(algo=algo, world=world, episodes=episodes, seed=seed, preset=preset, command=command,
-                        n_envs=1, transitions_per_update=1, continue_after_goal=True)
+                        n_envs=1, transitions_per_update=1)
     if preset == "paper":
         return paper
     if preset == "released":
         return paper.replace(network=NETWORKS["released"], task="released")
     fast = paper.replace(
-        n_envs=32, continue_after_goal=False, batch_size=128, transitions_per_update=8,
+        n_envs=32, batch_size=128, transitions_per_update=8,
         learning_starts=5_000, replay_size=300_000,
         learner=LearnerConfig(lr=2.5e-4, lr_final=5e-5, grad_clip=10.0, target_update=250),
         epsilon=EpsilonSchedule(start=1.0, end=0.05, decay=0.995),

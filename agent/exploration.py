@@ -1,11 +1,13 @@
 """Epsilon-greedy exploration for N env copies at once.
 
-Schedule (the released code's form, per finished episode rather than per step, so it does not depend on
-how many copies run in parallel)::
+Schedule (arena's choice: per finished episode, so it does not depend on how many copies run in parallel)::
 
     epsilon(e) = max(end, start * decay ** e)      e = episodes finished so far
 
-With the paper's ``start = 1.0, decay = 0.99, end = 0.05`` exploration reaches its floor after 299 episodes.
+Fidelity: the paper states no epsilon schedule, and its released code decays epsilon per gradient step,
+not per episode. The ``paper`` preset's ``start = 1.0, decay = 0.99, end = 0.05`` (the TurtleBot3 machine
+learning examples' constants) is therefore arena's, applied per episode: exploration reaches its floor after
+299 episodes.
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ class LearnerConfig(FrozenConfig):
     lr: float = Field(2.5e-4, gt=0)
     lr_final: float | None = Field(None, gt=0)  # anneal linearly from lr to this over the run; None: constant lr
     gamma: float = Field(0.99, ge=0.0, le=1.0)
-    loss: Literal["mse", "huber"] = "mse"  # "mse" (the paper's Keras code) or "huber"
+    loss: Literal["mse", "huber"] = "mse"  # "mse" (the paper's released PyTorch code) or "huber"
     grad_clip: float | None = None  # max global gradient norm; None: no clipping
     target_update: int = Field(2000, ge=1)  # gradient updates between hard copies online -> target
 

@@ -1,8 +1,8 @@
 """Experience replay: a fixed-capacity numpy ring of transitions, filled in batches from N env copies.
 
 ``terminal`` is 1 only where the episode *terminated* (goal or collision). A time-limit truncation is
-stored with ``terminal = 0`` so its target bootstraps from the next state: the released code stored it as
-terminal, which teaches the network that the 500th step is worth nothing.
+stored with ``terminal = 0`` so its target bootstraps from the next state, as the paper's released code
+does too (storing it as terminal would teach the network that the 500th step is worth nothing).
 """
 
 from __future__ import annotations
