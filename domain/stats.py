@@ -9,6 +9,9 @@ Definitions:
   (``scipy.stats.binomtest(...).proportion_ci``).
 - Episode time: mean and *sample* standard deviation (ddof=1) over successful trials, as in the paper's
   Table I; the std is None with fewer than two successful trials, the mean with none.
+- Episode time over all counted trials (``episode_time_all_mean`` / ``_std``, sample std): the paper's
+  released code logged a time for every episode, collisions and timeouts included; both columns are named
+  so a table says which definition it shows.
 - Path length: mean over successful trials.
 - SPL (Anderson et al. 2018, "On evaluation of embodied navigation agents"): mean over counted trials of
   S_i * l_i / max(p_i, l_i), l_i the trial's shortest path, p_i its driven path length; None when a
@@ -88,6 +91,8 @@ class TableRow:
     excluded: int = 0  # finished trials with any other outcome (aborted, interrupted)
     episode_time_mean: float | None = None  # s, over successful trials
     episode_time_std: float | None = None  # s, sample std (ddof=1) over successful trials
+    episode_time_all_mean: float | None = None  # s, over every counted trial (collisions, timeouts included)
+    episode_time_all_std: float | None = None  # s, sample std over every counted trial
     path_length_mean: float | None = None  # m, over successful trials
     spl: float | None = None
 
@@ -97,10 +102,12 @@ class TableRow:
         counted = [t for t in every if t.outcome in COUNTED]
         ok = [t for t in counted if t.outcome == Outcome.success]
         time_mean, time_std = mean_std([t.episode_time for t in ok if t.episode_time is not None])
+        all_mean, all_std = mean_std([t.episode_time for t in counted if t.episode_time is not None])
         path_mean, _ = mean_std([t.path_length for t in ok if t.path_length is not None])
         return cls(trials=len(counted), successes=len(ok), collisions=sum(t.outcome == Outcome.collision for t in counted),
                    timeouts=sum(t.outcome == Outcome.timeout for t in counted), excluded=len(every) - len(counted),
-                   episode_time_mean=time_mean, episode_time_std=time_std, path_length_mean=path_mean,
+                   episode_time_mean=time_mean, episode_time_std=time_std, episode_time_all_mean=all_mean,
+                   episode_time_all_std=all_std, path_length_mean=path_mean,
                    spl=spl(counted))
 
     @classmethod

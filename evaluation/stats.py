@@ -6,7 +6,8 @@ Definitions (also returned with every result, so a reader of an export knows the
 - Trials counted: outcome success, collision or timeout. Aborted and interrupted trials are excluded
   (an operator who judges an aborted trial a collision overrides its outcome).
 - Success rate with a Wilson score 95 % interval (``scipy.stats.binomtest(...).proportion_ci``).
-- Episode time: mean and sample standard deviation (ddof=1) over successful trials, as in Table I.
+- Episode time: mean and sample standard deviation (ddof=1) over successful trials, as in Table I, and
+  over every counted trial (``episode_time_all_*``), as the paper's released code logged it.
 - SPL (Anderson et al. 2018, "On evaluation of embodied navigation agents"): mean over counted trials of
   S_i * l_i / max(p_i, l_i), with l_i the trial's ``shortest_path`` if the runner gave one, else the
   straight-line distance from the start pose to the goal, and p_i the driven path length.
@@ -32,6 +33,7 @@ DEFINITIONS = [
     "trials: outcomes success, collision and timeout; aborted and interrupted trials are excluded",
     "success_ci95: [low, high] of the Wilson score interval, 95 %",
     "episode_time_mean/std: over successful trials; std is the sample standard deviation (ddof=1)",
+    "episode_time_all_mean/std: over every counted trial (collisions and timeouts included), sample std",
     "spl: success weighted by path length (Anderson et al. 2018); shortest path = the trial's shortest_path "
     "if given, else the straight-line start-goal distance",
     "path_length_mean: over successful trials",
@@ -49,6 +51,8 @@ class StatsRow(BaseModel):
     success_ci95: Annotated[list[float], Field(min_length=2, max_length=2)] | None  # [low, high]
     episode_time_mean: float | None
     episode_time_std: float | None
+    episode_time_all_mean: float | None = None
+    episode_time_all_std: float | None = None
     spl: float | None
     path_length_mean: float | None
     collisions: int

@@ -32,6 +32,9 @@ def test_row_counts_outcomes_and_keeps_other_outcomes_out():
     assert (row.trials, row.successes, row.collisions, row.timeouts, row.excluded) == (4, 2, 1, 1, 1)
     assert row.success_rate == 0.5 and row.episode_time_mean == 12.0 and row.path_length_mean == 3.0
     assert row.episode_time_std == pytest.approx(float(np.std([10.0, 14.0], ddof=1)))
+    # over every counted trial, as the paper's released code logged episode times (the aborted one is out)
+    assert row.episode_time_all_mean == pytest.approx(127 / 4)
+    assert row.episode_time_all_std == pytest.approx(float(np.std([10.0, 14.0, 3.0, 100.0], ddof=1)))
     assert row.spl == pytest.approx((0.5 + 0.5) / 4)
     low, high = row.success_ci95
     assert low < 0.5 < high
@@ -44,7 +47,8 @@ def test_json_round_trip_keeps_the_field_names():
     row = TableRow.from_trials([TrialResult("success", 10.0, 2.0), TrialResult("collision")])
     data = row.to_dict()
     assert set(data) == {"trials", "successes", "success_rate", "success_ci95", "collisions", "timeouts", "excluded",
-                         "episode_time_mean", "episode_time_std", "path_length_mean", "spl"}
+                         "episode_time_mean", "episode_time_std", "episode_time_all_mean", "episode_time_all_std",
+                         "path_length_mean", "spl"}
     assert data["episode_time_std"] is None and len(data["success_ci95"]) == 2
     assert TableRow.from_dict({**data, "world": "stage1"}) == row
 
