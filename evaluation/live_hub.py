@@ -2,9 +2,11 @@
 (the routes: :mod:`evaluation.api.live`).
 
 The runner feeds a :class:`LiveHub` from its Zenoh callbacks; the hub keeps only the latest value of each
-channel per robot, plus the running (or last) trial's trail. Each browser connection polls the hub at its
-own rate (at most ``max_rate``, 15 Hz by default) and gets what changed since its last tick, so a slow
-client never queues data and a fast robot is thinned per client, not for everyone.
+channel per robot, plus the running (or last) trial's trail, for at most ``max_robots`` robots (the least
+recently heard one is forgotten first), so neither the snapshot nor a new stream grows without bound. Each
+browser connection polls the hub at its own rate (at most ``max_rate``, 15 Hz by default) and gets what
+changed since its last tick, so a slow client never queues data and a fast robot is thinned per client, not
+for everyone.
 
 ``GET /api/live/stream`` events (JSON data; ``id`` is ``EPOCH-SEQ``, the hub's position):
 
@@ -32,6 +34,7 @@ from typing import Any
 from sse_starlette import JSONServerSentEvent
 
 from domain.json_safe import finite
+from evaluation.namespaces import LruMap
 from wire.codecs import Scan
 
 STATE_CHANNELS = ("trial", "pose", "agent", "tracker")  # sent in this order, trail replay after "trial"
@@ -46,7 +49,8 @@ class _Robot:
 
 
 class LiveHub:
-    def __init__(self, max_rate: float = 15.0, scan_beams: int = 90, trail_limit: int = 20_000) -> None:
+    def __init__(self, max_rate: float = 15.0, scan_beams: int = 90, trail_limit: int = 20_000,
+                 max_robots: int = 64) -> None:
         if not (max_rate > 0 and scan_beams >= 1 and trail_limit >= 1):
             raise ValueError(f"invalid live settings: max_rate={max_rate}, scan_beams={scan_beams}, "
                              f"trail_limit={trail_limit}")
@@ -55,12 +59,17 @@ class LiveHub:
         self.closed = False
         self._lock = threading.Lock()
         self._seq = 0
-        self._robots: dict[str, _Robot] = {}
+        self._robots: LruMap[_Robot] = LruMap(max_robots)
 
     # --- feeding (any thread) -------------------------------------------------------------------------
 
     def _robot(self, ns: str) -> _Robot:
-        return self._robots.get(ns) or self._robots.setdefault(ns, _Robot(self.trail_limit))
+        return self._robots.touch(ns, lambda: _Robot(self.trail_limit))[0]
+
+    def forget(self, ns: str) -> None:
+        """The runner forgot this robot: so does the live view."""
+        with self._lock:
+            self._robots.pop(ns, None)
 
     def _set(self, ns: str, channel: str, data: dict[str, Any]) -> tuple[_Robot, int]:
         """Store a channel's new value; the caller holds the lock."""

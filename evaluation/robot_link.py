@@ -3,7 +3,11 @@
 One set of wildcard subscribers covers every robot namespace on the network (``**/tracked_pose``,
 ``**/odom``, ``**/scan``, ``**/cmd_vel``, ``arena/**/agent/status``, ``arena/**/tracker/status``,
 ``arena/**/sim/event`` and the agents' liveliness tokens), so a robot needs no configuration
-here: it appears when it first speaks.
+here beyond its namespace: a session's or ``arena serve --robot``'s (``admits``, from
+:class:`evaluation.namespaces.TrackedNamespaces`); messages of any other namespace are dropped here.
+The bus starts in two steps: building it declares nothing, :meth:`RobotBus.start` declares the subscribers,
+so the listener is complete (its ``bus`` attribute included) before the first callback, which for the
+agents' liveliness history comes at once.
 Decoded messages, with their raw CDR bytes for the trial's message log, go to a :class:`BusListener`.
 The runner never publishes ``cmd_vel``: it sends goals (``goal_pose``) and ``{"command": "stop"}`` to the
 agent, and resets virtual robots through their ``sim/reset`` queryable.
@@ -73,8 +77,14 @@ def own_namespace(key: str, suffix: str) -> str | None:
 
 
 class RobotBus:
-    def __init__(self, session: zenoh.Session, listener: BusListener) -> None:
-        self.session, self.listener = session, listener
+    def __init__(self, session: zenoh.Session, listener: BusListener,
+                 admits: Callable[[str], bool] = lambda ns: True) -> None:
+        self.session, self.listener, self.admits = session, listener, admits
+        self._entities: list = []
+
+    def start(self) -> None:
+        """Declare the subscribers: from here on the listener is called, at once for live agents."""
+        session = self.session
         self._entities = [
             subscribe(session, f"{ANY}/tracked_pose", codecs.decode_pose_stamped, self._tracked_pose),
             subscribe(session, f"{ANY}/odom", codecs.decode_odom, self._odom),
@@ -90,48 +100,57 @@ class RobotBus:
 
     def _tracked_pose(self, key: str, pose: codecs.Pose2DStamped) -> None:
         ns = ros_namespace(key, "tracked_pose")
-        if ns is not None:
+        if ns is not None and self.admits(ns):
             self.listener.on_pose(ns, "tracker", pose.x, pose.y, pose.yaw, pose.t)
 
     def _odom(self, key: str, odom: codecs.Odom2D) -> None:
         ns = ros_namespace(key, "odom")
-        if ns is not None:
+        if ns is not None and self.admits(ns):
             self.listener.on_pose(ns, "odom", odom.x, odom.y, odom.yaw, odom.t)
 
     def _scan(self, key: str, value: tuple[bytes, codecs.Scan]) -> None:
         ns = ros_namespace(key, "scan")
-        if ns is not None:
+        if ns is not None and self.admits(ns):
             self.listener.on_scan(ns, value[1], value[0])
 
     def _cmd_vel(self, key: str, value: tuple[bytes, tuple[float, float]]) -> None:
         ns = ros_namespace(key, "cmd_vel")
-        if ns is not None:
+        if ns is not None and self.admits(ns):
             self.listener.on_command(ns, value[1], value[0])
 
     def _agent_status(self, key: str, status: dict[str, Any]) -> None:
         ns = own_namespace(key, "agent/status")
-        if ns is not None:
+        if ns is not None and self.admits(ns):
             self.listener.on_agent_status(ns, status)
 
     def _tracker_status(self, key: str, status: dict[str, Any]) -> None:
         ns = own_namespace(key, "tracker/status")
-        if ns is not None:
+        if ns is not None and self.admits(ns):
             self.listener.on_tracker_status(ns, status)
 
     def _sim_event(self, key: str, event: dict[str, Any]) -> None:
         ns = own_namespace(key, "sim/event")
-        if ns is not None:
+        if ns is not None and self.admits(ns):
             self.listener.on_sim_event(ns, event)
 
     def _agent_alive(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         ns = own_namespace(key, "agent/alive")
-        if ns is None:
+        if ns is None or not self.admits(ns):
             return
         try:
             self.listener.on_agent_alive(ns, sample.kind == zenoh.SampleKind.PUT)
         except Exception:  # never into Zenoh's thread
             log.exception("liveliness callback for %s failed", key)
+
+    def query_alive(self, ns: str) -> None:
+        """Ask for the agent's liveliness token of ``ns``, which is followed only now (its announcement, if
+        any, was dropped or forgotten); a live one is reported as ``on_agent_alive(ns, True)``."""
+        self.session.liveliness().get(keys.agent_alive(ns), handler=self._alive_reply)
+
+    def _alive_reply(self, reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            self._agent_alive(reply.ok)
 
     # --- outgoing -------------------------------------------------------------------------------------
 

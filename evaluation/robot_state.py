@@ -42,6 +42,11 @@ class RobotState:
     def name(self) -> str:
         return self.ns or "/"
 
+    def idle(self) -> bool:
+        """Nothing runs, is being prepared or was confirmed on it: forgetting it loses nothing but its latest
+        messages (the runner's LRU map may drop it)."""
+        return self.watch is None and not self.starting and not self.confirmed
+
     def not_ready(self, pose_source: str) -> str | None:
         """Why no trial can run on this robot now (None: it can)."""
         if not self.agent_alive:

@@ -13,6 +13,13 @@ at the start before each trial. Each robot namespace runs independently.
 Threads: Zenoh callbacks decide under one lock (microseconds of work); the database is written by
 :class:`evaluation.trial_writer.TrialWriter`; a watchdog notices missing poses; resets and follow-up
 trials run on a small pool.
+
+Start-up order matters: everything the callbacks use exists before the bus declares its subscribers
+(:meth:`RobotBus.start`, last), because the agents' liveliness history is delivered at once, and a
+rejoining agent must get its stop. Only followed namespaces (:mod:`evaluation.namespaces`) reach the
+callbacks; their states are kept in an LRU map of at most ``max_robots``, and the sessions' namespaces are
+read from the store every ``session_refresh`` seconds (and on each trial request), so a robot of a session
+created a moment ago is followed.
 """
 
 from __future__ import annotations
@@ -30,7 +37,9 @@ import zenoh
 from domain.world import World
 from evaluation.live_hub import LiveHub
 from evaluation.models import Outcome
+from evaluation.namespaces import LruMap, TrackedNamespaces
 from evaluation.outcomes import AGENT_GONE, NO_POSE, OPERATOR_ABORT, SERVICE_STOPPED, TRACKING_LOST, Ending
+from evaluation.pose_trust import Accepted
 from evaluation.robot_link import ResetError, RobotBus
 from evaluation.robot_state import RobotState, Seen, jittered_spawn
 from evaluation.runner_config import RunnerConfig
@@ -54,33 +63,56 @@ class Runner:
     def __init__(self, store: Store, session: zenoh.Session, config: RunnerConfig | None = None,
                  worlds_dir: Path | None = None) -> None:
         self.store, self.session, self.config, self.worlds_dir = store, session, config or RunnerConfig(), worlds_dir
-        self.hub = LiveHub(max_rate=self.config.live_rate)
+        self.hub = LiveHub(max_rate=self.config.live_rate, max_robots=self.config.max_robots)
         self.writer = TrialWriter(store, self.config.flush_interval)
         self._cond = threading.Condition()  # guards every RobotState; notified on each decisive pose
-        self._robots: dict[str, RobotState] = {}
+        self.namespaces = TrackedNamespaces(self.config.robots)
+        self.namespaces.set_sessions(store.session_namespaces())
+        self._robots: LruMap[RobotState] = LruMap(self.config.max_robots, RobotState.idle, self.hub.forget)
         self._closing: dict[int, Future] = {}  # trials ended here and not yet closed in the store
         self._stopping = threading.Event()
         self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="trial-start")
-        self.bus = RobotBus(session, self)
+        self.bus = RobotBus(session, self, self.namespaces.admits)
         self._watchdog = threading.Thread(target=self._watch_poses, name="pose-watchdog", daemon=True)
         self._watchdog.start()
+        self.bus.start()  # last: its callbacks start at once and use all of the above
 
-    def _robot(self, ns: str) -> RobotState:
-        return self._robots.get(ns) or self._robots.setdefault(ns, RobotState(ns))
+    def _robot(self, ns: str, ask_alive: bool = True) -> RobotState:
+        """The state of a followed robot, now the most recently heard; a new one (first heard, or forgotten
+        as idle) asks whether its agent is alive, whose announcement it may have missed."""
+        robot, new = self._robots.touch(ns, lambda: RobotState(ns))
+        if new and ask_alive:
+            self.bus.query_alive(ns)
+        return robot
+
+    def track(self, ns: str) -> None:
+        """Follow robot ``ns`` from now on (a session names it); its agent's liveliness is asked for."""
+        if self.namespaces.track(ns):
+            self.bus.query_alive(keys.check_namespace(ns))
+
+    def _refresh_sessions(self) -> None:
+        for ns in self.namespaces.set_sessions(self.store.session_namespaces()):
+            self.bus.query_alive(ns)
 
     # --- what the robots say (Zenoh threads) -----------------------------------------------------------
 
     def on_pose(self, ns: str, source: str, x: float, y: float, yaw: float, t: float) -> None:
-        decisive = source == self.config.pose_source
+        decisive, received = source == self.config.pose_source, time.monotonic()
         with self._cond:
             robot = self._robot(ns)
-            robot.poses[source] = Seen(x, y, yaw, t, time.monotonic())
             watch = robot.watch
             if watch is not None and t >= watch.t0:
+                why = watch.refuse(source, x, y, yaw, t, received)
+                if why is not None:
+                    if watch.n_refused == 1:
+                        log.warning("trial %d: %s pose of '%s' refused: %s (further ones are counted in the "
+                                    "trial's event log)", watch.trial_id, source, robot.name, why)
+                    return
                 self.writer.sample(watch.trial_id, Sample(t, x, y, yaw, source))
+            robot.poses[source] = Seen(x, y, yaw, t, received)
             if not decisive:
                 return
-            ending = watch.on_pose(x, y, t) if watch is not None else None
+            ending = watch.on_pose(x, y, t, received) if watch is not None else None
             self.hub.pose(ns, source, t, x, y, yaw, watch.live() if watch is not None else None)
             if ending is not None:
                 self._end(robot, ending, detail=watch.end_detail(ending))
@@ -118,7 +150,7 @@ class Runner:
 
     def on_agent_alive(self, ns: str, alive: bool) -> None:
         with self._cond:
-            robot = self._robot(ns)
+            robot = self._robot(ns, ask_alive=False)
             robot.agent_alive = alive
             self.hub.agent(ns, alive=alive)
             if not alive and robot.watch is not None:
@@ -138,7 +170,14 @@ class Runner:
     def _watch_poses(self) -> None:
         """Interrupt trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds)."""
         source, limit = self.config.pose_source, self.config.pose_timeout
+        refreshed = time.monotonic()
         while not self._stopping.wait(min(0.05, limit / 5)):
+            if time.monotonic() - refreshed >= self.config.session_refresh:
+                refreshed = time.monotonic()
+                try:
+                    self._refresh_sessions()
+                except Exception:  # the store may be busy or gone for a moment; the next round tries again
+                    log.exception("reading the sessions' robot namespaces failed")
             with self._cond:
                 for robot in [r for r in self._robots.values() if r.watch is not None]:
                     seen = robot.poses.get(source)
@@ -158,8 +197,10 @@ class Runner:
         watch, robot.watch = robot.watch, None
         watch.ending = ending
         self.bus.send_stop(robot.ns)
+        doubted, counts = watch.trust_events()
         done = self.writer.finish(watch.trial_id, ending.outcome, actor=actor, metrics=watch.metrics(),
-                                  detail={"reason": ending.reason, **(detail or {})}, events=events)
+                                  detail={"reason": ending.reason, **counts, **(detail or {})},
+                                  events=doubted + (events or []))
         self._closing[watch.trial_id] = done
         status = watch.status()
         self.hub.trial(robot.ns, status)
@@ -193,6 +234,7 @@ class Runner:
     # --- the API's requests (worker threads) -------------------------------------------------------------
 
     def start_trial(self, session: SessionOut, slot: Slot, operator: str) -> TrialOut:
+        self.track(session.robot_namespace)
         return self._start(session, slot, operator or "operator")
 
     def abort_trial(self, trial: TrialOut, operator: str, reason: str) -> None:
@@ -216,6 +258,7 @@ class Runner:
     def confirm_at_start(self, session: SessionOut, operator: str) -> None:
         if self.config.sim:
             return  # the runner puts virtual robots at the start itself
+        self.track(session.robot_namespace)
         spawn = self._world(session).spawn
         with self._cond:
             robot = self._robot(session.robot_namespace)
@@ -279,7 +322,9 @@ class Runner:
     def _begin(self, robot: RobotState, trial: TrialOut, world: World) -> None:
         """Start the clock at the latest pose and send the goal (under the lock)."""
         start = robot.poses[self.config.pose_source]
-        watch = TrialWatch(trial, robot.ns, world, self.config.rules, start.t, (start.x, start.y), self.config.sim)
+        watch = TrialWatch(trial, robot.ns, world, self.config.rules, start.t, (start.x, start.y), self.config.sim,
+                           trust=self.config.trust, decisive=self.config.pose_source,
+                           references=self._references(robot), wall0=start.received)
         robot.watch, robot.confirmed = watch, False
         self.writer.sample(trial.id, Sample(start.t, start.x, start.y, start.yaw, self.config.pose_source))
         goal = self.bus.publish_goal(robot.ns, trial.goal.x, trial.goal.y, start.t)
@@ -290,6 +335,17 @@ class Runner:
         problem = robot.not_ready(self.config.pose_source)  # the agent or tracker may have gone meanwhile
         if problem:
             self._interrupt(robot, AGENT_GONE if not robot.agent_alive else TRACKING_LOST, problem)
+
+    def _references(self, robot: RobotState) -> dict[str, Accepted]:
+        """Where each source saw the robot as the trial begins: the decisive pose, and the other source's if
+        it is fresh and (in simulation) stamped after the reset; the first poses of the trial start from there."""
+        out = {}
+        for source, seen in robot.poses.items():
+            fresh = time.monotonic() - seen.received <= self.config.pose_timeout
+            after_reset = robot.reset_t is None or seen.t >= robot.reset_t
+            if source == self.config.pose_source or (fresh and after_reset):
+                out[source] = Accepted(seen.x, seen.y, seen.yaw, seen.t, seen.received)
+        return out
 
     def _reset(self, robot: RobotState, world: World, session: SessionOut, slot: Slot) -> None:
         """Put the virtual robot at its spawn with the seeded jitter and wait for a pose there."""

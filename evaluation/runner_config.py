@@ -4,10 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from domain.config import FrozenConfig
 from evaluation.outcomes import TrialRules
+from evaluation.pose_trust import TrustRules
+from wire import keys
 
 PoseSource = Literal["tracker", "odom"]
 Positive = Annotated[float, Field(gt=0)]  # and finite: FrozenConfig refuses NaN and infinity
@@ -18,6 +20,10 @@ class RunnerConfig(FrozenConfig):
     sim: bool = False  # virtual robots: the runner resets them itself and runs whole sessions unattended
     pose_source: PoseSource = "tracker"  # the pose that decides; the other one is stored as a second source
     rules: TrialRules = TrialRules()
+    trust: TrustRules = TrustRules()  # which poses a trial believes (evaluation.pose_trust)
+    robots: tuple[str, ...] = ()  # namespaces followed besides the sessions' and the default "" (--robot)
+    max_robots: Annotated[int, Field(ge=1)] = 64  # robot states kept; beyond, the least recently heard idle one goes
+    session_refresh: Positive = 1.0  # s between reads of the sessions' namespaces from the store
     pose_timeout: Positive = 0.5  # s (wall clock) without a pose of pose_source: the trial is interrupted
     start_tolerance: Positive = 0.3  # m: a real robot confirmed at the start must be this close to the spawn
     jitter: tuple[NonNegative, NonNegative] = (0.05, 0.1)  # m, rad: uniform spread of the virtual robot's reset pose
@@ -27,3 +33,8 @@ class RunnerConfig(FrozenConfig):
     auto_continue: bool = True  # with sim: start the session's next planned trial after each valid one
     live_rate: Positive = 15.0  # Hz: most events per robot per client on the live stream
     flush_interval: Positive = 0.1  # s between batched inserts of samples and messages
+
+    @field_validator("robots")
+    @classmethod
+    def _namespaces(cls, robots: tuple[str, ...]) -> tuple[str, ...]:
+        return tuple(keys.check_namespace(ns) for ns in robots)

@@ -25,6 +25,9 @@ def add_runner_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--jitter", type=float, nargs=2, metavar=("M", "RAD"),
                    help="with --sim: spread of the reset pose around the spawn (default: 0.05 m 0.1 rad)")
     g.add_argument("--seed", type=int, help="with --sim: seed of the reset jitter (default: 0)")
+    g.add_argument("--robot", action="append", metavar="NS", dest="robots",
+                   help="also follow this robot namespace (repeatable); the sessions' namespaces and the default "
+                        "'' are always followed, any other robot's messages are dropped")
     g.add_argument("--live-rate", type=float, metavar="HZ",
                    help="most live-stream events per robot per client and second (default: 15)")
 
@@ -37,5 +40,6 @@ def runner_config(args: argparse.Namespace):
     rules = {"timeout": args.trial_timeout, "footprint_margin": args.footprint_margin, "stall_time": args.stall_time}
     rules = {k: v for k, v in rules.items() if v is not None}
     given = {"jitter": tuple(args.jitter) if args.jitter else None, "seed": args.seed, "live_rate": args.live_rate,
-             "rules": TrialRules(**rules) if rules else None}
+             "rules": TrialRules(**rules) if rules else None,
+             "robots": tuple(args.robots) if args.robots else None}
     return RunnerConfig(sim=args.sim, pose_source=args.pose, **{k: v for k, v in given.items() if v is not None})

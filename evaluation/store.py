@@ -139,6 +139,11 @@ class Store:
         with self._read() as db:
             return [session_out(row, row.trials) for row in db.scalars(query.limit(limit).offset(offset))]
 
+    def session_namespaces(self) -> set[str]:
+        """The robot namespaces sessions name: the robots the runner follows (besides configured ones)."""
+        with self._read() as db:
+            return set(db.scalars(sa.select(EvalSession.robot_namespace).distinct()))
+
     # --- trials ---------------------------------------------------------------------------------------
 
     @staticmethod

@@ -9,6 +9,11 @@ Each decisive pose is judged with its clearance from the world's geometry (the f
 commands seen so far, by the stall rule; each scan by the scan rule (:mod:`evaluation.outcomes`). Success,
 collision and timeout are decided here and nowhere else (the runner adds only the interruptions), so a stream
 replayed through a watch (``bench/collisions.py``) is decided as the live service would decide it.
+
+With ``trust`` rules (the runner always gives them; a replay of a known stream need not) each pose is first
+vetted (:mod:`evaluation.pose_trust`): :meth:`TrialWatch.refuse` turns away moves no Burger could make, and a
+goal reached by the decisive pose counts only when the other source, if the robot has one in this trial,
+agrees. What was refused goes into the trial's event log (:meth:`TrialWatch.trust_events`).
 """
 
 from __future__ import annotations
@@ -19,13 +24,28 @@ import numpy as np
 
 from domain.json_safe import finite
 from domain.world import World
-from evaluation.outcomes import STALL, Ending, StallWatch, TrialRules, goal_distance, judge_pose, judge_scan, nearest_return
+from evaluation.outcomes import (
+    GOAL_REACHED,
+    STALL,
+    Ending,
+    StallWatch,
+    TrialRules,
+    goal_distance,
+    judge_pose,
+    judge_scan,
+    nearest_return,
+)
+from evaluation.pose_trust import Accepted, PoseGate, TrustRules, disagreement
 from evaluation.schemas import TrialOut
+
+EVENTS_KEPT = 10  # refused poses listed one by one in the event log; the rest are counted
 
 
 class TrialWatch:
     def __init__(self, trial: TrialOut, namespace: str, world: World, rules: TrialRules, t0: float,
-                 start_xy: tuple[float, float], sim: bool) -> None:
+                 start_xy: tuple[float, float], sim: bool, *, trust: TrustRules | None = None,
+                 decisive: str = "tracker", references: dict[str, Accepted] | None = None,
+                 wall0: float = 0.0) -> None:
         self.trial, self.ns, self.world, self.rules = trial, namespace, world, rules
         self.goal = (trial.goal.x, trial.goal.y)
         self.t0 = self.last_t = t0
@@ -37,6 +57,11 @@ class TrialWatch:
         self.min_clearance = world.clearance(*start_xy)  # over the path so far
         self.stall = StallWatch(rules)
         self.ending: Ending | None = None
+        self.trust, self.decisive = trust, decisive
+        self.gates = {source: PoseGate(trust, t0, wall0, (references or {}).get(source))
+                      for source in ("tracker", "odom")} if trust is not None else {}
+        self.refused: list[dict] = []  # the first EVENTS_KEPT refused poses and unconfirmed arrivals
+        self.n_refused = self.n_unconfirmed = 0
 
     @property
     def trial_id(self) -> int:
@@ -45,9 +70,27 @@ class TrialWatch:
     def elapsed(self, t: float | None = None) -> float:
         return max(0.0, (self.last_t if t is None else t) - self.t0)
 
-    def on_pose(self, x: float, y: float, t: float) -> Ending | None:
-        """A pose of the followed source; returns the trial's ending if this pose decides it: out of bounds,
-        footprint, stall, goal, timeout, in that order."""
+    def refuse(self, source: str, x: float, y: float, yaw: float, t: float, received: float) -> str | None:
+        """Vet a pose of ``source`` stamped at or after ``t0``: why it is refused (logged for the event log),
+        or None, and then it is this source's latest believed pose."""
+        gate = self.gates.get(source)
+        if gate is None:
+            return None
+        why = gate.refuse(x, y, t, received)
+        if why is None:
+            gate.accept(x, y, yaw, t, received)
+            return None
+        self.n_refused += 1
+        self._keep({"kind": "pose_refused", "source": source, "x": x, "y": y, "t": t, "why": why})
+        return why
+
+    def _keep(self, event: dict) -> None:
+        if len(self.refused) < EVENTS_KEPT:
+            self.refused.append(event)
+
+    def on_pose(self, x: float, y: float, t: float, received: float = 0.0) -> Ending | None:
+        """A (vetted) pose of the followed source, arrived at ``received`` (monotonic); returns the trial's
+        ending if this pose decides it: out of bounds, footprint, stall, goal, timeout, in that order."""
         if t < self.t0:
             return None
         self.last_t = max(self.last_t, t)
@@ -55,7 +98,21 @@ class TrialWatch:
         self.clearance = self.world.clearance(x, y)
         self.min_clearance = min(self.min_clearance, self.clearance)
         stalled = self.stall.on_pose(x, y, t) is not None
-        return judge_pose(self.rules, self.world.bounds, self.goal, x, y, self.elapsed(t), self.clearance, stalled)
+        ending = judge_pose(self.rules, self.world.bounds, self.goal, x, y, self.elapsed(t), self.clearance, stalled)
+        if ending == GOAL_REACHED and self.gates:
+            other = self.gates["odom" if self.decisive == "tracker" else "tracker"]
+            why = disagreement(self.trust, self.gates[self.decisive], other, received)
+            if why is not None:
+                self.n_unconfirmed += 1
+                self._keep({"kind": "arrival_unconfirmed", "x": x, "y": y, "t": t, "why": why})
+                return None
+        return ending
+
+    def trust_events(self) -> tuple[list[tuple[str, dict]], dict[str, int]]:
+        """The event-log entries of what was not believed, and its counts for the trial's closing detail."""
+        events = [(e["kind"], {k: v for k, v in e.items() if k != "kind"}) for e in self.refused]
+        counts = {"refused_poses": self.n_refused, "unconfirmed_arrivals": self.n_unconfirmed}
+        return events, {k: v for k, v in counts.items() if v}
 
     def on_scan(self, ranges: np.ndarray, t: float, range_min: float, range_max: float) -> Ending | None:
         """A scan (its ranges and the LaserScan's own ``range_min``/``range_max``)."""

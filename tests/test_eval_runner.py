@@ -11,6 +11,7 @@ from eval_scripted_robot import ScriptedRobot
 from domain.robot import FOOTPRINT_RADIUS
 from domain.world import load_world, parse_world
 from evaluation.outcomes import TrialRules, judge_scan
+from evaluation.pose_trust import TrustRules
 from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_protocol import RunnerError
@@ -19,6 +20,7 @@ from evaluation.store import Store
 from wire.codecs import decode_scan
 from wire.session import open_session
 
+FAST_ROBOTS = TrustRules(max_speed=2.5)  # the scripted robots drive up to 2 m/s of robot time, no Burger could
 GOAL = (-1.5, 1.5)  # stage1's first evaluation goal, 2.12 m from the spawn (0, 0)
 
 
@@ -39,6 +41,7 @@ def make_runner(store, zenoh_ports, tmp_path):
     (worlds / "floor.yaml").write_text(FLOOR)
 
     def make(**config) -> Runner:
+        config.setdefault("trust", FAST_ROBOTS)
         runners.append(Runner(store, open_session(), RunnerConfig(**config), worlds_dir=worlds))
         return runners[-1]
 
