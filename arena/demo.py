@@ -2,7 +2,8 @@
 its camera in stage 2, the tracker on those frames, the shipped general DDQN model (trained in generated
 arenas, never in stage 2) driving from the tracker's pose, and the evaluation service with the dashboard;
 one unattended session of the paper's protocol, its Table-I row printed, then the dashboard keeps serving
-until Ctrl-C."""
+until Ctrl-C. With ``--secure`` the parts join a local router with a password per role and access control
+instead of the open loopback mesh."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from arena.pipeline import Pipeline
+from arena.processes import arena_argv
 from wire.options import add_zenoh_args, zenoh_argv, zenoh_options
 
 
@@ -42,8 +44,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def zenoh_flags(args: argparse.Namespace) -> tuple[list[str], list[str]]:
     """The Zenoh flags as (for every part, for the evaluation service alone): each part listening on the one
-    ``--listen`` endpoint would collide, so the service listens and the others join it as usual."""
+    ``--listen`` endpoint would collide, so the service listens and the others join it as usual. ``--secure``
+    keeps its passwords in DATA_DIR/zenoh-secure unless ``--secure-dir`` says."""
     opts = zenoh_options(args)
+    if opts.secure and not args.secure_dir:
+        opts.secure = str(args.data_dir / "zenoh-secure")
     return zenoh_argv(replace(opts, listen=[])), [f for ep in opts.listen for f in ("--listen", ep)]
 
 
@@ -52,6 +57,13 @@ def stats_table(rows: list[dict], title: str) -> str:
     from domain.stats import TableRow, format_table
 
     return format_table([(f"{r['world']} {r['algorithm'].upper()}", TableRow.from_dict(r)) for r in rows], title=title)
+
+
+def start_secure_router(pipe: Pipeline, every_part: list[str]) -> None:
+    """``arena router --secure`` as the pipeline's first part (so stopped last), the one every part joins."""
+    child = pipe.group.start("router", arena_argv("router", *every_part))
+    pipe.group.wait_for_line(child, "listening on", 30.0)
+    pipe.live["router"] = child
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -63,6 +75,9 @@ def run_demo(args: argparse.Namespace) -> int:
     model = args.model or f"{args.algo}_general"
     every_part, service_only = zenoh_flags(args)
     with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=every_part, echo=not args.quiet) as pipe:
+        if args.secure:
+            start_secure_router(pipe, every_part)
+            print(f"==> secure network: other processes join only with {' '.join(every_part)} (and a role)", flush=True)
         print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({model})", flush=True)
         pipe.start_service(extra=service_only)
         pipe.start_scene(args.world, ideal=args.ideal)

@@ -5,6 +5,9 @@ scouting off. Each listens on the first free port of a small loopback range and 
 port of the range; gossip then meshes late joiners. So `arena sim robot`, `arena agent run` and
 `arena serve` started in any order on one machine find each other with no configuration.
 
+Secure embedded (``--secure``, ``wire.secure``): one local router with passwords and access control by role,
+every part its client, so only the parts may join and each publishes only what its role owns.
+
 Across machines: ``--connect tcp/HOST:7447`` makes the process a *client* of a Zenoh router (or pass a
 full Zenoh config file with ``--zenoh-config``).
 """
@@ -18,6 +21,8 @@ import socket
 from dataclasses import dataclass, field
 
 import zenoh
+
+from wire import secure
 
 log = logging.getLogger(__name__)
 
@@ -44,10 +49,23 @@ class ZenohOptions:
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     config_file: str | None = None
+    secure: str | None = None  # the credentials folder of the secure embedded network; None: not secure
+    role: str = "viewer"  # who this process is on the secure network (``wire.secure.ROLES``)
+
+    def __post_init__(self) -> None:
+        if self.secure and (self.connect or self.listen or self.config_file or self.mode not in (None, "router")):
+            raise ValueError("--secure is the embedded network on this machine: it takes no --connect, --listen, "
+                             "--mode or --zenoh-config (for several hosts see deploy/zenoh/)")
 
     @property
     def embedded(self) -> bool:
-        return not (self.connect or self.listen or self.config_file or self.mode in ("client", "router"))
+        """The default loopback peer mesh."""
+        return not (self.secure or self.connect or self.listen or self.config_file or self.mode in ("client", "router"))
+
+
+def secure_endpoint() -> str:
+    """Where the secure embedded network's router listens: the first port of the embedded range."""
+    return f"tcp/127.0.0.1:{port_base()}"
 
 
 def _free_port(ports: range) -> int | None:
@@ -76,6 +94,15 @@ def build_config(opts: ZenohOptions | None = None, skip: int = 0) -> zenoh.Confi
     _set(conf, "connect/timeout_ms", 0)
     _set(conf, "connect/exit_on_failure", False)
     _set(conf, "connect/retry", {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2})
+    if opts.secure:
+        if opts.mode == "router":
+            entries = secure.router_settings(opts.secure, secure_endpoint())
+        else:
+            entries = {**secure.client_settings(opts.secure, opts.role, secure_endpoint()),
+                       "connect/timeout_ms": client_connect_timeout_ms()}
+        for key, value in entries.items():
+            _set(conf, key, value)
+        return conf
     if opts.embedded:
         base = port_base()
         ports = range(base, base + PORT_SPAN)
@@ -110,11 +137,16 @@ def open_session(opts: ZenohOptions | None = None) -> zenoh.Session:
             # Two processes starting together can both see the same port free; the loser moves on.
             if opts.embedded and "Address already in use" in str(exc):
                 continue
+            if "Unable to connect" in str(exc) and opts.secure:
+                raise ConnectionError(f"could not join the secure Zenoh router at {secure_endpoint()} as {opts.role} (is "
+                                      f"`arena router --secure` running, with the same --secure-dir and ARENA_ZENOH_PORT?)"
+                                      f": {exc}") from None
             if "Unable to connect" in str(exc):
                 raise ConnectionError(f"could not join Zenoh at {', '.join(opts.connect) or 'the configured endpoints'}"
                                       f" (router down, wrong address, or credentials refused): {exc}") from None
             raise
     else:
         raise RuntimeError(f"no free Zenoh port in 127.0.0.1:{port_base()}-{port_base() + PORT_SPAN - 1}")
-    log.debug("zenoh session %s open (%s)", session.zid(), "embedded" if opts.embedded else "configured")
+    log.debug("zenoh session %s open (%s)", session.zid(), "embedded" if opts.embedded else
+              f"secure, {opts.role}" if opts.secure else "configured")
     return session
