@@ -14,6 +14,12 @@ from arena.pipeline import Pipeline
 WORLDS = ("stage1", "stage2", "stage3")
 ALGOS = ("dqn", "ddqn")
 # The paper's real-world Table I: success rate and episode time (s, mean and std over successes).
+# The paper ran "4 iterations for each pre-trained model in each environment": 4 trials per world and
+# algorithm, one per goal. arena's default protocol runs each of the four goals --trials times.
+PROTOCOLS = {"paper": "the paper's: 4 trials per world and algorithm, the four goals once each",
+             "arena": "arena's: the four goals x --trials each"}
+EPISODE_TIME = ("episode time: mean +- sample std over successful trials (time), and over every counted trial "
+                "(time, all), as the released code logged it")
 PAPER = {
     ("stage1", "dqn"): (1.00, 12.59, 2.61), ("stage1", "ddqn"): (1.00, 14.20, 6.00),
     ("stage2", "dqn"): (0.50, 11.39, 4.24), ("stage2", "ddqn"): (1.00, 20.11, 5.88),
@@ -24,7 +30,12 @@ PAPER = {
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="the paper's experiment: worlds 1-3 x DQN/DDQN through the full pipeline",
                        description=__doc__)
-    p.add_argument("--trials", type=int, default=4, help="trials per goal (default 4, as in the paper)")
+    p.add_argument("--protocol", choices=list(PROTOCOLS), default="arena",
+                   help="paper: exactly the paper's evaluation, 4 trials per world and algorithm (each goal once); "
+                        "arena (default): each of the four goals --trials times")
+    p.add_argument("--trials", type=int, default=4,
+                   help="trials per goal under --protocol arena (default 4: 16 per world and algorithm, four times "
+                        "the paper's 4)")
     p.add_argument("--worlds", nargs="+", default=list(WORLDS), help="worlds to run (default stage1 stage2 stage3)")
     p.add_argument("--algos", nargs="+", choices=ALGOS, default=list(ALGOS), help="algorithms (default both)")
     p.add_argument("--models", choices=["general", "stage"], default="general",
@@ -43,6 +54,7 @@ def paper_line(world: str, algo: str) -> str:
 def run_reproduce(args: argparse.Namespace) -> int:
     if args.trials < 1:
         raise ValueError("--trials must be at least 1")
+    per_goal = 1 if args.protocol == "paper" else args.trials
     unknown = [w for w in args.worlds if w not in WORLDS]
     if unknown:
         raise ValueError(f"--worlds: the paper's worlds are {', '.join(WORLDS)}; got {', '.join(unknown)}")
@@ -59,14 +71,15 @@ def run_reproduce(args: argparse.Namespace) -> int:
             for algo in args.algos:
                 model = f"{algo}_{world}" if args.models == "stage" else f"{algo}_general"
                 pipe.start_agent(model)
-                print(f"==> {world} {algo.upper()}: {args.trials} trials x 4 goals", flush=True)
+                print(f"==> {world} {algo.upper()}: {per_goal} trial(s) x 4 goals", flush=True)
                 session = pipe.run_session(name=f"reproduce {algo} {world}", world=world, algorithm=algo, model=model,
-                                           trials_per_goal=args.trials,
+                                           trials_per_goal=per_goal,
                                            progress=lambda d, n: print(f"    {d}/{n} trials", flush=True), stop=shutdown)
                 sessions.append(session.id)
         stats = _combined_stats(pipe, sessions)
-        _write_report(pipe, stats, sessions, args.out)
-    _print(stats)
+        protocol = _protocol_label(args.protocol, per_goal)
+        _write_report(pipe, stats, sessions, args.out, protocol)
+    _print(stats, protocol)
     print(f"\nReport (tables, figures): {args.out}/")
     return 0
 
@@ -79,13 +92,20 @@ def _combined_stats(pipe: Pipeline, sessions: list[int]) -> dict:
     return stats_mod.compute(t for t in trials if t.outcome is not None).model_dump(mode="json")
 
 
-def _print(stats: dict) -> None:
+def _protocol_label(protocol: str, per_goal: int) -> str:
+    if protocol == "paper":
+        return f"protocol: {PROTOCOLS['paper']}"
+    return f"protocol: arena's, the four goals x {per_goal} each ({4 * per_goal} trials per world and algorithm)"
+
+
+def _print(stats: dict, protocol: str) -> None:
     """Table I as ``domain.stats`` renders it, the paper's figures under each row."""
     from domain.stats import TableRow, format_header, format_row
 
     rows = [(f"{r['world']} {r['algorithm'].upper()}", TableRow.from_dict(r), r) for r in stats["rows"]]
     spl = any(table.spl is not None for _, table, _ in rows)
     print("\nTable I analogue (simulated camera -> tracker -> agent -> evaluation):")
+    print(f"{protocol}; {EPISODE_TIME}")
     print(format_header(spl=spl))
     for label, table, row in rows:
         print(format_row(label, table, spl=spl))
@@ -95,12 +115,12 @@ def _print(stats: dict) -> None:
         print(f"  Fisher's exact test {cmp['world']}: {cmp['a'].upper()} vs {cmp['b'].upper()} p = {cmp['p_value']:.3f}")
 
 
-def _write_report(pipe: Pipeline, stats: dict, sessions: list[int], out: Path) -> None:
+def _write_report(pipe: Pipeline, stats: dict, sessions: list[int], out: Path, protocol: str) -> None:
     from evaluation import table_export
     from evaluation.stats import Stats
 
-    model = Stats.model_validate(stats)
-    (out / "table.json").write_text(json.dumps({"sessions": sessions, "stats": stats, "paper": {
+    model = Stats.model_validate({**stats, "definitions": [protocol, *stats.get("definitions", [])]})
+    (out / "table.json").write_text(json.dumps({"sessions": sessions, "protocol": protocol, "stats": stats, "paper": {
         f"{w}/{a}": {"success_rate": r, "episode_time_mean": m, "episode_time_std": s} for (w, a), (r, m, s) in PAPER.items()}},
         indent=2))
     (out / "table.csv").write_text(table_export.to_csv(model))

@@ -132,24 +132,28 @@ class TableRow:
 
 
 # --- the text rendering -------------------------------------------------------------------------------
-_HEAD = (f"{'success':>9s} {'rate':>6s} {'95 % CI':>10s} {'time (s)':>15s} {'path (m)':>8s} {'collisions':>10s} "
-         f"{'timeouts':>8s}")
+_HEAD = (f"{'success':>9s} {'rate':>6s} {'95 % CI':>10s} {'time (s)':>15s} {'time, all (s)':>15s} {'path (m)':>8s} "
+         f"{'collisions':>10s} {'timeouts':>8s}")
+
+
+def _time(mean: float | None, std: float | None) -> str:
+    return "-" if mean is None else f"{mean:.2f}" + ("" if std is None else f" +- {std:.2f}")
 
 
 def _cells(row: TableRow) -> str:
     rate, ci = row.success_rate, row.success_ci95
-    mean, std = row.episode_time_mean, row.episode_time_std
-    time = "-" if mean is None else f"{mean:.2f}" + ("" if std is None else f" +- {std:.2f}")
+    time = _time(row.episode_time_mean, row.episode_time_std)
+    time_all = _time(row.episode_time_all_mean, row.episode_time_all_std)
     path = "-" if row.path_length_mean is None else f"{row.path_length_mean:.2f}"
     return (f"{f'{row.successes}/{row.trials}':>9s} {'-' if rate is None else f'{100 * rate:.1f}%':>6s} "
-            f"{'-' if ci is None else f'[{100 * ci[0]:.0f}-{100 * ci[1]:.0f}%]':>10s} {time:>15s} {path:>8s} "
-            f"{row.collisions:>10d} {row.timeouts:>8d}")
+            f"{'-' if ci is None else f'[{100 * ci[0]:.0f}-{100 * ci[1]:.0f}%]':>10s} {time:>15s} {time_all:>15s} "
+            f"{path:>8s} {row.collisions:>10d} {row.timeouts:>8d}")
 
 
 def format_row(label: str, row: TableRow, width: int = 18, spl: bool = False) -> str:
     """One Table-I line: label, successes/counted trials, success rate with its Wilson 95 % interval,
-    episode time mean +- sample std over successes, mean path length, collisions, timeouts (and SPL with
-    ``spl``)."""
+    episode time mean +- sample std over successes and over every counted trial ("time, all"), mean path
+    length, collisions, timeouts (and SPL with ``spl``)."""
     line = f"{label:{width}s} {_cells(row)}"
     if spl:
         line += f" {'-' if row.spl is None else f'{row.spl:.2f}':>5s}"

@@ -74,10 +74,11 @@ def test_arena_evaluate_and_the_service_compute_the_same_row():
 
 def test_text_rendering():
     row = TableRow.from_trials([TrialResult("success", 12.0, 2.0), TrialResult("success", 14.0, 2.5),
-                                TrialResult("collision")])
+                                TrialResult("collision", 4.0)])
     line = format_row("stage1 DQN", row)
     assert line.split()[:3] == ["stage1", "DQN", "2/3"] and "66.7%" in line and "[21-94%]" in line
     assert "13.00 +- 1.41" in line and "2.25" in line
+    assert "13.00 +- 1.41   10.00 +- 5.29" in line  # over successes, then over all trials (the collision's 4 s)
     single = format_row("x", TableRow.from_trials([TrialResult("success", 12.0, 2.0)]))
     assert "12.00 " in single and "+-" not in single  # one success: no std
     table = format_table([("a", row), ("b", TableRow())], title="T")
