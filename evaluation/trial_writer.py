@@ -5,6 +5,8 @@ trial's in one transaction (one commit, whatever the number of robots).
 Finishing a trial goes through the same queue: everything queued for the trial before it is
 written first, so a trial's samples are complete when it closes (the store refuses samples for a
 finished trial). A failing insert is logged and counted, never fatal: the runner keeps running trials.
+A raw message over its type's size cap (:mod:`wire.limits`) is refused and counted (``refused``): the
+subscribers already refuse such payloads, this keeps any other path from filling the data folder.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from typing import Any
 from evaluation.models import Outcome
 from evaluation.schemas import Message, Sample, TrialOut
 from evaluation.store import Store
+from wire.limits import DEFAULT_BYTES, MAX_BYTES
 
 log = logging.getLogger(__name__)
 
@@ -48,7 +51,9 @@ class TrialWriter:
         self._samples: dict[int, list[Sample]] = defaultdict(list)
         self._messages: dict[int, list[Message]] = defaultdict(list)
         self._pending = 0
-        self.stored_samples = self.stored_messages = self.failed = 0
+        self._refused_lock = threading.Lock()  # message() runs on any Zenoh thread
+        self._refused_topics: set[str] = set()
+        self.stored_samples = self.stored_messages = self.failed = self.refused = 0
         self._thread = threading.Thread(target=self._run, name="trial-writer", daemon=True)
         self._thread.start()
 
@@ -58,6 +63,17 @@ class TrialWriter:
         self._queue.put((trial_id, sample))
 
     def message(self, trial_id: int, message: Message) -> None:
+        """Queue a raw message; one over its type's size cap is refused (counted, logged once per topic)."""
+        cap = MAX_BYTES.get(message.msgtype, DEFAULT_BYTES)
+        if len(message.data) > cap:
+            with self._refused_lock:
+                self.refused += 1
+                first = message.topic not in self._refused_topics
+                self._refused_topics.add(message.topic)
+            if first:
+                log.warning("refused to store a %d-byte %s of trial %d: over the cap of %d bytes (further ones on "
+                            "this topic are counted silently)", len(message.data), message.topic, trial_id, cap)
+            return
         self._queue.put((trial_id, message))
 
     def finish(self, trial_id: int, outcome: Outcome, *, actor: str, metrics: dict[str, Any],

@@ -2,7 +2,8 @@
 
 The helpers take and return plain Python values (floats in SI units, seconds for times), so the rest of
 the project never touches rosbags' dataclasses. Every ``decode_*`` raises :class:`DecodeError` on a
-payload that is not a valid message of that type.
+payload that is not a valid message of that type, or one over its type's size cap (:mod:`wire.limits`),
+which is refused before any decoding.
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from functools import cache
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
+
+from wire.limits import MAX_BYTES, MAX_SCAN_BEAMS
 
 
 class DecodeError(ValueError):
@@ -33,7 +36,11 @@ def encode(msg: object, typename: str) -> bytes:
 
 
 def decode(payload: bytes | bytearray | memoryview, typename: str) -> object:
-    """Decode a CDR payload; any malformation becomes a DecodeError with the reason."""
+    """Decode a CDR payload; any malformation, or a size over the type's cap, becomes a DecodeError with the
+    reason."""
+    cap = MAX_BYTES.get(typename)
+    if cap is not None and len(payload) > cap:
+        raise DecodeError(f"{typename}: payload of {len(payload)} bytes is over the cap of {cap}")
     data = bytes(payload)
     if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
         raise DecodeError(f"{typename}: missing or bad CDR encapsulation header")
@@ -198,6 +205,8 @@ def decode_scan(payload: bytes) -> Scan:
     msg = decode(payload, LASER_SCAN)
     if len(msg.ranges) == 0:
         raise DecodeError(f"{LASER_SCAN}: no ranges")
+    if len(msg.ranges) > MAX_SCAN_BEAMS:
+        raise DecodeError(f"{LASER_SCAN}: {len(msg.ranges)} ranges, over the cap of {MAX_SCAN_BEAMS}")
     _finite(msg.angle_min, msg.angle_increment)
     return Scan(np.asarray(msg.ranges, dtype=np.float32), float(msg.angle_min), float(msg.angle_increment),
                 float(msg.range_min), float(msg.range_max), seconds(msg.header.stamp))

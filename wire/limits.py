@@ -1,0 +1,80 @@
+"""How much any message may carry: the size caps per message type and the robot's velocity limits.
+
+Every subscriber (:func:`wire.subscriber.subscribe`) refuses a payload over its key's cap before decoding it, and
+:func:`wire.codecs.decode` refuses one over its type's cap, so a 40 MB "scan" is neither decoded nor stored.
+The caps are the largest message a real sender could plausibly need, with room to spare:
+
+* ``geometry_msgs/Twist``: 52 bytes, fixed.
+* ``PoseStamped``, ``Odometry``: fixed but for the header's frame ids, allowed :data:`MAX_FRAME_ID` bytes each
+  (ROS frame names are a few characters: ``map``, ``odom``, ``base_footprint``).
+* ``LaserScan``: :data:`MAX_SCAN_BEAMS` ranges and as many intensities. The Burger's LDS-01 has 360 beams;
+  Hokuyo UTM-30LX/UST-20LX and SICK LMS1xx publish 1081, an RPLIDAR S2/S3 about 3,200 per turn at 10 Hz,
+  pointcloud_to_laserscan from a 2,048-column lidar 2,048; 8,192 covers these with room (66 KB).
+* ``CompressedImage``: :data:`MAX_IMAGE_BYTES` of image data (a 1280x720 JPEG of the arena is ~100-300 KB;
+  4K at high quality a few MB).
+* the project's JSON (statuses, events, commands under ``arena/``): :data:`MAX_JSON_BYTES`, nested at most
+  :data:`MAX_JSON_DEPTH` deep (they nest 3 deep; Python's json module and everything that walks a decoded value
+  recurse, so a 900-deep document must never be decoded).
+
+A twist on ``cmd_vel`` is held to the Burger's limits (:func:`clamp_twist`) by the agent before it publishes and
+by the virtual robot when it receives one, as the Burger's firmware does.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+
+from wire.keys import ROOT, ROS_TYPES
+
+MAX_FRAME_ID = 256  # bytes of a header's frame_id
+MAX_SCAN_BEAMS = 8192  # ranges in one LaserScan
+MAX_IMAGE_BYTES = 8 << 20  # bytes of one compressed camera frame
+MAX_FORMAT = 32  # bytes of a CompressedImage's format ("jpeg", "rgb8; jpeg compressed bgr8")
+MAX_JSON_BYTES = 64 << 10  # bytes of one JSON status, event or command (the agent's status is ~0.5 KB)
+MAX_JSON_DEPTH = 32  # nesting of JSON arrays and objects
+DEFAULT_BYTES = 1 << 20  # a key of no known message type
+_PAD = 3  # CDR end padding a sender may add (wire.codecs.decode allows it)
+
+# CDR sizes (4-byte encapsulation header included) of the largest message of each type.
+MAX_BYTES = {
+    "geometry_msgs/msg/Twist": 52 + _PAD,
+    "geometry_msgs/msg/PoseStamped": 76 + MAX_FRAME_ID + _PAD,
+    "nav_msgs/msg/Odometry": 708 + 2 * MAX_FRAME_ID + _PAD,
+    "sensor_msgs/msg/LaserScan": 56 + MAX_FRAME_ID + 2 * 4 * MAX_SCAN_BEAMS + _PAD,
+    "sensor_msgs/msg/CompressedImage": 32 + MAX_FRAME_ID + MAX_FORMAT + MAX_IMAGE_BYTES + _PAD,
+}
+
+MAX_LINEAR = 0.22  # m/s: the Burger's top speed, where its firmware clamps the commanded linear velocity
+MAX_ANGULAR = 2.84  # rad/s: its firmware's clamp on the commanded angular velocity
+
+
+def max_payload(key: str) -> int:
+    """The cap in bytes for payloads on ``key`` (a key or the key expression a subscriber declares)."""
+    if key == ROOT or key.startswith(ROOT + "/"):
+        return MAX_BYTES["nav_msgs/msg/Odometry"] if key.endswith("/sim/truth") else MAX_JSON_BYTES
+    for topic, typename in ROS_TYPES.items():
+        if key == topic or key.endswith("/" + topic):
+            return MAX_BYTES[typename]
+    return DEFAULT_BYTES
+
+
+_STRING = re.compile(rb'"(?:[^"\\]|\\.)*+"', re.DOTALL)  # a JSON string literal (escapes included)
+_OPEN, _CLOSE = np.frombuffer(b"[{", np.uint8), np.frombuffer(b"]}", np.uint8)
+
+
+def json_depth(data: bytes) -> int:
+    """How deep arrays and objects nest in a JSON document, found without recursion (brackets inside strings
+    do not count). For malformed text it errs high, never low, over what a parser would read before failing."""
+    codes = np.frombuffer(_STRING.sub(b"", data), np.uint8)
+    steps = np.isin(codes, _OPEN).astype(np.int64) - np.isin(codes, _CLOSE)
+    return int(np.cumsum(steps).max(initial=0))
+
+
+def clamp_twist(linear: float, angular: float) -> tuple[float, float]:
+    """(linear, angular) held to the Burger's limits; a non-finite value in either means stop: (0.0, 0.0)."""
+    if not (math.isfinite(linear) and math.isfinite(angular)):
+        return 0.0, 0.0
+    return min(max(linear, -MAX_LINEAR), MAX_LINEAR), min(max(angular, -MAX_ANGULAR), MAX_ANGULAR)
