@@ -77,7 +77,8 @@ def run_demo(args: argparse.Namespace) -> int:
     with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=every_part, echo=not args.quiet) as pipe:
         if args.secure:
             start_secure_router(pipe, every_part)
-            print(f"==> secure network: other processes join only with {' '.join(every_part)} (and a role)", flush=True)
+            print(f"==> secure Zenoh network: a part joins it only with {' '.join(every_part)} (passwords there, 0600)",
+                  flush=True)
         print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({model})", flush=True)
         pipe.start_service(extra=service_only)
         pipe.start_scene(args.world, ideal=args.ideal)

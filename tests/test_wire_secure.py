@@ -16,9 +16,12 @@ import pytest
 import zenoh
 from helpers import REPO, shipped_model, wait_until
 
+from arena.cli import build_parser
+from arena.demo import zenoh_flags
 from arena.processes import ProcessGroup, arena_argv
 from domain.world import load_world
 from wire import codecs, keys, secure
+from wire.options import zenoh_options
 from wire.session import ZenohOptions, open_session, secure_endpoint
 from wire.subscriber import subscribe
 
@@ -76,6 +79,22 @@ def test_the_access_control_is_the_deploy_routers():
         assert acl["default_permission"] == "deny" and acl["rules"] == secure.ACCESS_CONTROL["rules"], name
         assert plain(acl["policies"]) == secure.ACCESS_CONTROL["policies"], name
         assert plain(acl["subjects"]) == [{"id": s["id"], identity: s["usernames"]} for s in secure.ACCESS_CONTROL["subjects"]]
+
+
+@pytest.mark.parametrize(("command", "role"), [
+    (["sim", "robot"], "robot"), (["sim", "camera", "--robot", "0=tb3_1"], "robot"),
+    (["agent", "run", "--model", "m"], "agent"), (["tracker", "run", "--world", "stage1", "--camera", "c.yaml"], "tracker"),
+    (["serve"], "evaluation"), (["health", "--liveliness", "arena/tb3_1/agent/alive"], "viewer")], ids=lambda v: str(v))
+def test_each_part_joins_as_its_commands_role(command, role, tmp_path):
+    opts = zenoh_options(build_parser().parse_args([*command, "--secure", "--secure-dir", str(tmp_path)]))
+    assert (opts.secure, opts.role) == (str(tmp_path), role)
+
+
+def test_the_demo_hands_secure_on_with_its_data_dir_and_refuses_other_endpoints(tmp_path):
+    every_part, service_only = zenoh_flags(build_parser().parse_args(["demo", "--secure", "--data-dir", str(tmp_path)]))
+    assert every_part == ["--secure", "--secure-dir", str(tmp_path / "zenoh-secure")] and service_only == []
+    with pytest.raises(ValueError, match="--secure"):
+        zenoh_options(build_parser().parse_args(["serve", "--secure", "--connect", "tcp/10.0.0.1:7447"]))
 
 
 def test_the_passwords_are_random_private_and_kept(tmp_path):
