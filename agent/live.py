@@ -6,8 +6,10 @@ same definitions as the simulator (:func:`domain.scan.observation_ranges` for th
 ``domain.task.observe`` for the rest), so training and deployment share one observation.
 It holds (zero Twist) when the scan or pose is older than ``max_age`` seconds of
 local (monotonic) time, when there is no goal, once the goal is reached, and while the tracker reports
-"lost". Freshness is judged by arrival time, not message stamps, so clock offsets between machines and a
-simulator running faster than real time cannot make stale data look fresh.
+"lost". It refuses goals outside ``goal_bounds`` (and non-finite ones), keeping the goal it had: a goal at
+(1e308, 1e308) would otherwise be driven towards, in circles, forever. Freshness is judged by arrival time,
+not message stamps, so clock offsets between machines and a simulator running faster than real time cannot
+make stale data look fresh.
 
 :class:`AgentNode` wires it to Zenoh (``arena agent run``).
 """
@@ -26,9 +28,14 @@ import torch
 from agent.model_file import QModel, check_model, reduction_of
 from domain.scan import observation_ranges
 from domain.task import observe
+from domain.world import Bounds
 from wire.codecs import Pose2DStamped, Scan
 
 log = logging.getLogger(__name__)
+
+# Where a goal may lie when the agent is given no world: the agent learns its world from nobody (the model's
+# training world need not be the one it drives in), and no indoor arena reaches 100 m from the map origin.
+GOAL_BOUNDS = Bounds(xmin=-100.0, xmax=100.0, ymin=-100.0, ymax=100.0)
 
 
 @dataclass(frozen=True)
@@ -63,9 +70,11 @@ def state_vector(scan: Scan, pose: tuple[float, float, float], goal: tuple[float
 class LivePolicy:
     """Thread-safe holder of the latest inputs; :meth:`decide` is called on every new scan."""
 
-    def __init__(self, model: QModel, task, max_age: float = 0.5, use_tracker: bool = True, clock=time.monotonic):
+    def __init__(self, model: QModel, task, max_age: float = 0.5, use_tracker: bool = True, clock=time.monotonic,
+                 goal_bounds: Bounds = GOAL_BOUNDS):
         check_model(model, task)
         self.model, self.task, self.max_age, self.use_tracker, self.clock = model, task, max_age, use_tracker, clock
+        self.goal_bounds = goal_bounds
         self.reduction = reduction_of(model)
         self._lock = threading.Lock()
         self.scan: tuple[float, Scan] | None = None
@@ -74,6 +83,7 @@ class LivePolicy:
         self.goal_reached = False
         self.tracker_lost = False
         self.rejected_goals = 0
+        self.goal_refusal: str | None = None  # why the last refused goal was refused
         self.rejected_scans = 0
 
     # --- inputs (called from Zenoh callback threads) -------------------------------------------------
@@ -94,12 +104,21 @@ class LivePolicy:
             self.pose = (self.clock(), (x, y, yaw))
 
     def on_goal(self, goal: Pose2DStamped) -> bool:
-        """Accept a goal; an empty frame or a non-finite position is rejected (returns False)."""
+        """Accept a goal; one with an empty frame, a non-finite position or outside ``goal_bounds`` is refused
+        (returns False), the reason logged and kept in ``goal_refusal``."""
+        b = self.goal_bounds
         if not goal.frame_id.strip() or not (math.isfinite(goal.x) and math.isfinite(goal.y)):
+            why = f"goal ({goal.x}, {goal.y}) in frame {goal.frame_id!r}: needs a frame and finite coordinates"
+        elif not b.contains(goal.x, goal.y):
+            why = (f"goal ({goal.x:.6g}, {goal.y:.6g}) is outside the bounds x {b.xmin:g}..{b.xmax:g}, "
+                   f"y {b.ymin:g}..{b.ymax:g} m")
+        else:
+            why = None
+        if why:
             with self._lock:
                 self.rejected_goals += 1
-            log.warning("rejected goal (%s, %s) in frame %r: needs a frame and finite coordinates",
-                        goal.x, goal.y, goal.frame_id)
+                self.goal_refusal = why
+            log.warning("refused %s", why)
             return False
         with self._lock:
             self.goal, self.goal_reached = (goal.x, goal.y), False

@@ -1,7 +1,8 @@
 """``arena agent run``: the live policy on Zenoh.
 
 Subscribes ``scan``, the pose (``tracked_pose`` from the overhead tracker, or ``odom`` in simulation),
-``goal_pose`` and, with the tracker, its JSON status; publishes one ``cmd_vel`` per scan. A watchdog tick
+``goal_pose`` and, with the tracker, its JSON status; publishes one ``cmd_vel`` per scan, held to the
+Burger's limits (:func:`wire.limits.clamp_twist`) whatever the model's actions ask. A watchdog tick
 (10 Hz) re-decides when scans stop coming, so the robot is told to stop within about ``max_age`` + 0.1 s of
 its last fresh input. It holds a liveliness token (``arena/NS/agent/alive``) and publishes a JSON status on
 ``arena/NS/agent/status`` at least twice a second. On SIGINT/SIGTERM it sends a zero Twist and closes.
@@ -19,6 +20,7 @@ import zenoh
 
 from agent.live import Decision, LivePolicy
 from wire import codecs, keys
+from wire.limits import clamp_twist
 from wire.subscriber import MALFORMED, decode_json, subscribe
 
 log = logging.getLogger(__name__)
@@ -77,7 +79,7 @@ class AgentNode:
     def _act(self, since: float) -> None:
         with self._lock:  # scan callbacks and the watchdog never interleave their commands
             decision = self.policy.decide()
-            self._cmd.put(codecs.encode_twist(decision.linear, decision.angular))
+            self._cmd.put(codecs.encode_twist(*clamp_twist(decision.linear, decision.angular)))
             self.latency_ms = (time.monotonic() - since) * 1e3
             changed = decision.state != self.last.state or decision.reason != self.last.reason
             self.last, self.last_decided = decision, time.monotonic()
@@ -101,7 +103,7 @@ class AgentNode:
                   "cmd": {"linear": d.linear, "angular": d.angular}, "distance_to_goal": d.distance,
                   "latency_ms": None if self.latency_ms is None else round(self.latency_ms, 3),
                   "pose_source": self.pose_source, "model": p.model.source, "algorithm": p.model.algorithm,
-                  "commands": self.commands, "rejected_goals": p.rejected_goals,
+                  "commands": self.commands, "rejected_goals": p.rejected_goals, "goal_refusal": p.goal_refusal,
                   "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(),
                   "t": time.time()}
         self._status.put(json.dumps(status))

@@ -1,10 +1,13 @@
 """The virtual robot: a TurtleBot3 Burger with a Zenoh bridge, as far as the rest of the system can tell.
 
-It subscribes ``cmd_vel``, publishes a 360-beam ``scan`` at 5 Hz and wheel odometry ``odom`` at 30 Hz, stops
-when no command arrived for 0.5 s (as the real robot's motor timeout does), stops on collision and reports
-it on ``arena/NS/sim/event``, and can be reset to its spawn or a given pose through the ``arena/NS/sim/reset``
-queryable, so the evaluation service can run whole sessions without a person. The ground truth goes out on
-the simulation-only key ``arena/NS/sim/truth`` (what the simulated camera renders).
+It subscribes ``cmd_vel`` (each twist held to the Burger's limits, 0.22 m/s and 2.84 rad/s, as its firmware
+does, whatever the model: :func:`wire.limits.clamp_twist`), publishes a 360-beam ``scan`` at 5 Hz and wheel
+odometry ``odom`` at 30 Hz, stops when no command arrived for 0.5 s (as the real robot's motor timeout does),
+stops on collision and when its centre leaves the arena's bounds (a world whose walls leave gaps), reports
+both on ``arena/NS/sim/event`` and stays stopped until reset, and can be reset to its spawn or a given pose
+through the ``arena/NS/sim/reset`` queryable, so the evaluation service can run whole sessions without a
+person. The ground truth goes out on the simulation-only key ``arena/NS/sim/truth`` (what the simulated camera
+renders).
 
 By default it behaves like the real robot as far as that is modelled (``arena sim robot``; ``--ideal`` gives
 the paper's simulator: an exact, instantaneous scanner at the robot centre, commands applied as sent, exact
@@ -49,6 +52,7 @@ from domain.geometry import Obstacles, wrap_angle
 from domain.world import World
 from sim import kinematics, lidar
 from wire import codecs, keys
+from wire.limits import clamp_twist
 from wire.subscriber import decode_json, subscribe
 
 log = logging.getLogger(__name__)
@@ -94,7 +98,7 @@ class RobotState:
     yaw: float
     v: float = 0.0
     w: float = 0.0
-    collided: bool = False
+    halted: str = ""  # why it stopped until reset: "collision", "out_of_bounds"; "" while it may move
 
 
 class SimClock:
@@ -168,7 +172,7 @@ class VirtualRobot:
     # --- inputs ---------------------------------------------------------------------------------------
     def _on_cmd(self, _key: str, twist: tuple[float, float]) -> None:
         with self._lock:
-            self._pending.append((self.clock.now() + self.realism.latency, twist))
+            self._pending.append((self.clock.now() + self.realism.latency, clamp_twist(*twist)))
             self.commands_received += 1
 
     def _on_reset(self, query) -> None:
@@ -254,17 +258,20 @@ class VirtualRobot:
                 if span <= 0:
                     continue
                 fresh = end - since <= CMD_TIMEOUT
-                v_cmd, w_cmd = command if (fresh and not s.collided) else (0.0, 0.0)
+                v_cmd, w_cmd = command if (fresh and not s.halted) else (0.0, 0.0)
                 v, w = self._apply((v_cmd, w_cmd), span)
-                if s.collided:
+                if s.halted:
                     continue
                 x, y, yaw = kinematics.integrate(np.array([s.x, s.y, s.yaw]), v, w, span)
                 clearance = float(self.obstacles.clearance(np.array([[x, y]]))[0])
-                if clearance < kinematics.ROBOT_RADIUS:
-                    s = RobotState(s.x, s.y, s.yaw, 0.0, 0.0, collided=True)
+                halt = ("collision" if clearance < kinematics.ROBOT_RADIUS
+                        else "out_of_bounds" if not self.world.bounds.contains(x, y) else "")
+                if halt:
+                    s = RobotState(s.x, s.y, s.yaw, 0.0, 0.0, halted=halt)
                     o = RobotState(o.x, o.y, o.yaw, 0.0, 0.0)
                     self.drive.stop([0])
-                    events.append(("collision", {"pose": [s.x, s.y, s.yaw], "clearance": clearance}))
+                    detail = {"clearance": clearance} if halt == "collision" else {"left_at": [float(x), float(y)]}
+                    events.append((halt, {"pose": [s.x, s.y, s.yaw], **detail}))
                     continue
                 s = RobotState(float(x), float(y), float(yaw), v, w)
                 o = (RobotState(s.x, s.y, s.yaw, v, w) if self.odometry.is_ideal  # exact: the truth itself

@@ -163,20 +163,24 @@ def test_a_deep_status_leaves_the_services_live_state_intact(store, tmp_path, se
     app = app_factory(Settings(data_dir=tmp_path, token=TOKEN, static_dir=None), runner=runner, store=store)
     key = keys.agent_status("")  # the default namespace, always followed
     with TestClient(app, client=("127.0.0.1", 40000), headers={"Authorization": f"Bearer {TOKEN}"}) as client:
-        def agent_status():
-            r = client.get("/api/live/state")
-            assert r.status_code == 200, r.text
-            return ((r.json()["robots"].get("") or {}).get("agent") or {}).get("status")
+        def refused() -> int:
+            return client.get("/api/health").json()["malformed"].get(key, 0)
 
+        def served() -> dict | None:
+            r = client.get("/api/live/state")
+            return (((r.json()["robots"].get("") or {}).get("agent") or {}).get("status")
+                    if r.status_code == 200 else {"status_code": r.status_code})
+
+        good = {"state": "driving", "reason": ""}
         time.sleep(0.5)
-        sender.put(key, json.dumps({"state": "driving", "reason": ""}))
-        wait_until(agent_status, 10, "the agent's status")
-        before = client.get("/api/health").json()["malformed"].get(key, 0)
-        for depth in (300, 900):
+        sender.put(key, json.dumps(good))
+        wait_until(served, 10, "the agent's status")
+        before = refused()
+        for n, depth in enumerate((300, 900), 1):
             sender.put(key, _nested(depth))
-        wait_until(lambda: client.get("/api/health").json()["malformed"].get(key, 0) == before + 2, 10,
-                   "both deep statuses counted")
-        assert agent_status() == {"state": "driving", "reason": ""}
+            wait_until(lambda n=n: refused() == before + n or served() != good, 10, f"the {depth}-deep status handled")
+            assert served() == good
+            assert refused() == before + n
 
 
 def test_the_writer_refuses_an_oversized_raw_message(store):
