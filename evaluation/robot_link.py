@@ -24,7 +24,7 @@ import zenoh
 
 from wire import codecs, keys
 from wire.codecs import DecodeError
-from wire.subscriber import decode_json, subscribe
+from wire.subscriber import MALFORMED, decode_json, subscribe
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +76,18 @@ def own_namespace(key: str, suffix: str) -> str | None:
     return "" if ns == "_" else _valid(ns)
 
 
+def _payload(payload: bytes) -> bytes:
+    return payload
+
+
+def _ros(topic: str) -> Callable[[str], str | None]:
+    return lambda key: ros_namespace(key, topic)
+
+
+def _own(suffix: str) -> Callable[[str], str | None]:
+    return lambda key: own_namespace(key, suffix)
+
+
 class RobotBus:
     def __init__(self, session: zenoh.Session, listener: BusListener,
                  admits: Callable[[str], bool] = lambda ns: True) -> None:
@@ -84,54 +96,44 @@ class RobotBus:
 
     def start(self) -> None:
         """Declare the subscribers: from here on the listener is called, at once for live agents."""
-        session = self.session
+        listener, root = self.listener, keys.ROOT
         self._entities = [
-            subscribe(session, f"{ANY}/tracked_pose", codecs.decode_pose_stamped, self._tracked_pose),
-            subscribe(session, f"{ANY}/odom", codecs.decode_odom, self._odom),
-            subscribe(session, f"{ANY}/scan", _with_raw(codecs.decode_scan), self._scan),
-            subscribe(session, f"{ANY}/cmd_vel", _with_raw(codecs.decode_twist), self._cmd_vel),
-            subscribe(session, f"{keys.ROOT}/{ANY}/agent/status", _json_object, self._agent_status),
-            subscribe(session, f"{keys.ROOT}/{ANY}/tracker/status", _json_object, self._tracker_status),
-            subscribe(session, f"{keys.ROOT}/{ANY}/sim/event", _json_object, self._sim_event),
-            session.liveliness().declare_subscriber(f"{keys.ROOT}/{ANY}/agent/alive", self._agent_alive, history=True),
+            self._subscribe(f"{ANY}/tracked_pose", _ros("tracked_pose"), codecs.decode_pose_stamped,
+                            lambda ns, p: listener.on_pose(ns, "tracker", p.x, p.y, p.yaw, p.t)),
+            self._subscribe(f"{ANY}/odom", _ros("odom"), codecs.decode_odom,
+                            lambda ns, o: listener.on_pose(ns, "odom", o.x, o.y, o.yaw, o.t)),
+            self._subscribe(f"{ANY}/scan", _ros("scan"), _with_raw(codecs.decode_scan),
+                            lambda ns, v: listener.on_scan(ns, v[1], v[0])),
+            self._subscribe(f"{ANY}/cmd_vel", _ros("cmd_vel"), _with_raw(codecs.decode_twist),
+                            lambda ns, v: listener.on_command(ns, v[1], v[0])),
+            self._subscribe(f"{root}/{ANY}/agent/status", _own("agent/status"), _json_object, listener.on_agent_status),
+            self._subscribe(f"{root}/{ANY}/tracker/status", _own("tracker/status"), _json_object,
+                            listener.on_tracker_status),
+            self._subscribe(f"{root}/{ANY}/sim/event", _own("sim/event"), _json_object, listener.on_sim_event),
+            self.session.liveliness().declare_subscriber(f"{root}/{ANY}/agent/alive", self._agent_alive,
+                                                         history=True),
         ]
 
     # --- incoming -------------------------------------------------------------------------------------
 
-    def _tracked_pose(self, key: str, pose: codecs.Pose2DStamped) -> None:
-        ns = ros_namespace(key, "tracked_pose")
-        if ns is not None and self.admits(ns):
-            self.listener.on_pose(ns, "tracker", pose.x, pose.y, pose.yaw, pose.t)
+    def _subscribe(self, key: str, namespace: Callable[[str], str | None], decoder: Callable[[bytes], Any],
+                   deliver: Callable[[str, Any], None]) -> zenoh.Subscriber:
+        """A subscriber on ``key`` that checks the key's namespace before it decodes the payload, so a message
+        of a namespace that is not followed costs a string test; a malformed payload of a followed one is
+        counted as :func:`wire.subscriber.subscribe` counts it."""
 
-    def _odom(self, key: str, odom: codecs.Odom2D) -> None:
-        ns = ros_namespace(key, "odom")
-        if ns is not None and self.admits(ns):
-            self.listener.on_pose(ns, "odom", odom.x, odom.y, odom.yaw, odom.t)
+        def on_payload(actual: str, payload: bytes) -> None:
+            ns = namespace(actual)
+            if ns is None or not self.admits(ns):
+                return
+            try:
+                value = decoder(payload)
+            except DecodeError as exc:
+                MALFORMED.record(actual, str(exc))
+                return
+            deliver(ns, value)
 
-    def _scan(self, key: str, value: tuple[bytes, codecs.Scan]) -> None:
-        ns = ros_namespace(key, "scan")
-        if ns is not None and self.admits(ns):
-            self.listener.on_scan(ns, value[1], value[0])
-
-    def _cmd_vel(self, key: str, value: tuple[bytes, tuple[float, float]]) -> None:
-        ns = ros_namespace(key, "cmd_vel")
-        if ns is not None and self.admits(ns):
-            self.listener.on_command(ns, value[1], value[0])
-
-    def _agent_status(self, key: str, status: dict[str, Any]) -> None:
-        ns = own_namespace(key, "agent/status")
-        if ns is not None and self.admits(ns):
-            self.listener.on_agent_status(ns, status)
-
-    def _tracker_status(self, key: str, status: dict[str, Any]) -> None:
-        ns = own_namespace(key, "tracker/status")
-        if ns is not None and self.admits(ns):
-            self.listener.on_tracker_status(ns, status)
-
-    def _sim_event(self, key: str, event: dict[str, Any]) -> None:
-        ns = own_namespace(key, "sim/event")
-        if ns is not None and self.admits(ns):
-            self.listener.on_sim_event(ns, event)
+        return subscribe(self.session, key, _payload, on_payload)
 
     def _agent_alive(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
