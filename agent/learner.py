@@ -75,8 +75,14 @@ class Learner:
     @torch.no_grad()
     def greedy_actions(self, obs: torch.Tensor) -> torch.Tensor:
         """argmax_a Q_online(obs, a) for a batch, in evaluation mode (no dropout)."""
+        return self.greedy_with_values(obs)[0]
+
+    @torch.no_grad()
+    def greedy_with_values(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(argmax_a, max_a) of Q_online(obs, a) from one forward pass, in evaluation mode (no dropout)."""
         self.online.eval()
-        return self.online(obs).argmax(dim=1)
+        best = self.online(obs).max(dim=1)
+        return best.indices, best.values
 
     def update(self, batch: Batch) -> float:
         """One gradient step on a batch; returns the loss. Copies online -> target every ``target_update``."""

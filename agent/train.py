@@ -1,7 +1,8 @@
 """The training loop: N env copies act in one batched forward pass, transitions go to replay, and the
 learner makes one gradient update per ``transitions_per_update`` transitions collected.
 
-A run directory holds ``config.json``, ``episodes.csv`` (flushed per episode), ``checkpoint.pt`` +
+A run directory holds ``config.json``, ``episodes.csv`` (flushed per episode), ``values.csv`` (mean max-Q
+beside the discounted return obtained, per episode: :mod:`agent.value_log`), ``checkpoint.pt`` +
 ``replay.npz`` (everything needed to resume), ``model.pt`` (the latest policy as a model file) and
 ``training_curve.png``. Checkpoints are written every ``checkpoint_every_s`` seconds, at the end, and when
 ``stop()`` turns true (Ctrl-C / SIGTERM in the CLI), always atomically. A run is deterministic for its seed;
@@ -27,7 +28,8 @@ from agent.metrics import EpisodeRecord, MetricsLog, RollingSuccess
 from agent.model_file import action_spec, observation_spec, save_model
 from agent.networks import configure_torch_for_cpu
 from agent.replay import ReplayBuffer
-from agent.run_files import CHECKPOINT, CONFIG, METRICS, MODEL, REPLAY, SNAPSHOTS
+from agent.run_files import CHECKPOINT, CONFIG, METRICS, MODEL, REPLAY, SNAPSHOTS, VALUES
+from agent.value_log import ValueRecord, ValuesLog, episode_values
 from domain import __version__
 from domain.config import error_line
 from domain.task import Outcome, TaskConfig, task_config
@@ -108,6 +110,7 @@ class Trainer:
     def run(self, stop: Callable[[], bool] = lambda: False, progress_bar: bool = True) -> Progress:
         c, p = self.config, self.progress
         metrics = MetricsLog(self.out / METRICS, keep=p.episodes)
+        values = ValuesLog(self.out / VALUES, keep=p.episodes)
         env = make_env(c, self.world, self.task, env_seed(c.seed, p.segment))
         bar = _bar(c.episodes, p.episodes, progress_bar)
         running = _RunningEpisodes(c.n_envs)
@@ -118,7 +121,7 @@ class Trainer:
             while p.episodes < c.episodes and not stop():
                 epsilon = c.epsilon(p.episodes)
                 self.learner.anneal(p.episodes / c.episodes)
-                greedy = self.learner.greedy_actions(torch.from_numpy(obs)).numpy()
+                greedy, q_max = (t.numpy() for t in self.learner.greedy_with_values(torch.from_numpy(obs)))
                 actions = epsilon_greedy(greedy, epsilon, c.network.n_actions, self.rng)
                 next_obs, reward, terminated, truncated, info = env.step(actions)
                 self.replay.add(*replay_rows(obs, actions, reward, next_obs, terminated, truncated, info))
@@ -127,16 +130,18 @@ class Trainer:
                 obs = next_obs
                 p.env_steps += c.n_envs
                 losses, updates_due = self._learn(updates_due)
-                running.step(reward, losses)
+                running.step(reward, losses, q_max)
 
                 for i in np.flatnonzero(terminated | truncated):
-                    ret, steps, loss = running.finish(i)
+                    ret, steps, loss, (q_seen, rewards) = running.finish(i)
                     if not info["outcome"][i] or p.episodes >= c.episodes:
                         continue  # interrupted by an arena change (generated worlds), or past the budget
                     outcome = Outcome.of_code(info["outcome"][i])
                     p.wall_s = wall0 + time.monotonic() - started
                     metrics.write(EpisodeRecord(p.episodes, ret, outcome, steps, epsilon, loss, p.env_steps,
                                                 round(p.wall_s, 2)))
+                    values.write(ValueRecord(p.episodes, p.env_steps, outcome,
+                                             *episode_values(q_seen, rewards, c.learner.gamma)))
                     self.success.add(outcome)
                     p.episodes += 1
                     if c.snapshot_every and p.episodes % c.snapshot_every == 0:
@@ -149,8 +154,10 @@ class Trainer:
                     last_ckpt = time.monotonic()
         finally:  # a stop, the end, or an exception: the state on disk always matches episodes.csv
             p.segment += 1
+            values.flush()
             self._checkpoint(metrics, wall0, started)
             metrics.close()
+            values.close()
             bar.close()
         return p
 
@@ -201,23 +208,33 @@ def make_env(config: TrainConfig, world, task: TaskConfig, seed: int):
 
 
 class _RunningEpisodes:
-    """Return, length and TD loss of the episode each env copy is playing."""
+    """Return, length and TD loss of the episode each env copy is playing, and per step the max-Q of the state
+    and the reward (for :mod:`agent.value_log`)."""
 
     def __init__(self, n: int) -> None:
         self.ret, self.steps = np.zeros(n), np.zeros(n, dtype=np.int64)
         self.loss_sum, self.loss_count = np.zeros(n), np.zeros(n, dtype=np.int64)
+        self.q_max: list[list[float]] = [[] for _ in range(n)]
+        self.rewards: list[list[float]] = [[] for _ in range(n)]
 
-    def step(self, reward: np.ndarray, losses: list[float]) -> None:
+    def step(self, reward: np.ndarray, losses: list[float], q_max: np.ndarray) -> None:
         self.ret += reward
         self.steps += 1
         self.loss_sum += sum(losses)
         self.loss_count += len(losses)
+        for seen, value in zip(self.q_max, q_max.tolist()):
+            seen.append(value)
+        for got, value in zip(self.rewards, reward.tolist()):
+            got.append(value)
 
-    def finish(self, i: int) -> tuple[float, int, float]:
-        """(return, steps, mean loss or NaN) of copy ``i``'s episode, which then starts afresh."""
+    def finish(self, i: int) -> tuple[float, int, float, tuple[list[float], list[float]]]:
+        """(return, steps, mean loss or NaN, (max-Q per state, reward per step)) of copy ``i``'s episode,
+        which then starts afresh."""
         out = (float(self.ret[i]), int(self.steps[i]),
-               float(self.loss_sum[i] / self.loss_count[i]) if self.loss_count[i] else float("nan"))
+               float(self.loss_sum[i] / self.loss_count[i]) if self.loss_count[i] else float("nan"),
+               (self.q_max[i], self.rewards[i]))
         self.ret[i] = self.steps[i] = self.loss_sum[i] = self.loss_count[i] = 0
+        self.q_max[i], self.rewards[i] = [], []
         return out
 
 

@@ -12,8 +12,9 @@ from agent.config import preset_config
 from agent.metrics import read_metrics
 from agent.model_file import load_model
 from agent.networks import NetworkSpec
-from agent.run_files import CHECKPOINT, METRICS, MODEL
+from agent.run_files import CHECKPOINT, METRICS, MODEL, VALUES
 from agent.train import Trainer, train
+from agent.value_log import discounted_returns, episode_values, read_values
 from domain.task import Outcome
 from sim.vec_env import BatchedNavEnv
 
@@ -103,3 +104,31 @@ def test_a_robot_that_arrived_drives_on_from_where_it_stands(tmp_path):
     goal = env.goals[0]
     assert np.hypot(*(goal - arrival[0, :2])) >= 0.5 and next_obs[0, -1] == pytest.approx(np.hypot(*(goal - arrival[0, :2])))
     np.testing.assert_array_equal(next_obs[1], spawn_obs[1])  # a collision restarts at the spawn as usual
+
+
+def test_value_log_sets_max_q_beside_the_return_obtained(tmp_path):
+    """values.csv: one row per counted episode, each episode's mean max-Q from the acting forward pass beside
+    the mean discounted return, and it resumes like episodes.csv."""
+    calls = {"n": 0}
+
+    def stop_soon() -> bool:
+        calls["n"] += 1
+        return calls["n"] > 80
+
+    first = train(tiny(episodes=12), tmp_path, stop=stop_soon, progress_bar=False)
+    assert [r.episode for r in read_values(tmp_path / VALUES)] == list(range(first.episodes))
+    train(tiny(episodes=12), tmp_path, resume=True, progress_bar=False)
+    values, episodes = read_values(tmp_path / VALUES), read_metrics(tmp_path / METRICS)
+    assert [v.episode for v in values] == list(range(12))
+    assert [(v.outcome, v.env_steps) for v in values] == [(e.outcome, e.env_steps) for e in episodes]
+    for v, e in zip(values, episodes):
+        if e.steps == 1:  # a one-step episode's discounted return is its return
+            assert v.return_mean == pytest.approx(e.ret, rel=1e-5)
+        assert abs(v.return_mean) <= max(abs(e.ret), 200.0) + 1e-6
+    assert len({round(v.q_max_mean, 6) for v in values}) > 1, "the network's values were read, not a constant"
+
+
+def test_discounted_returns_and_episode_values():
+    assert discounted_returns(np.array([1.0, 0.0, 2.0]), 0.5) == pytest.approx([1.5, 1.0, 2.0])
+    q_mean, g_mean = episode_values([1.0, 3.0], [0.0, 200.0], 0.99)
+    assert q_mean == 2.0 and g_mean == pytest.approx((0.99 * 200 + 200) / 2)
