@@ -8,11 +8,16 @@ Zenoh session) unless given one, then calls ``announce(store)``. On shutdown it 
 store if it opened it. A start-up error is kept in ``app.state.startup_error`` for ``arena serve`` to report.
 
 Routers: one module per resource in :mod:`evaluation.api`, all under ``/api``; the dashboard (``web/static``)
-at ``/`` (:mod:`web.routes`). OpenAPI docs at ``/docs``.
+at ``/`` (:mod:`web.routes`). OpenAPI docs at ``/docs`` (:mod:`evaluation.api_docs`). In front of them
+(:mod:`evaluation.http_guard`): the security headers, the Host check (when ``settings.allowed_hosts`` is set, as
+``arena serve`` does) and the body limit, in that order, so none of them waits for routing or the token.
+Error answers never echo more than a short prefix of the input, and never fail on text that is not valid
+Unicode (a JSON ``"\\ud800"``).
 """
 
 from __future__ import annotations
 
+import json
 import logging
 from collections.abc import Callable
 from contextlib import asynccontextmanager
@@ -29,8 +34,10 @@ from domain.world import WorldError
 from evaluation.api import health, live, results, runs, sessions, trials, worlds
 from evaluation.api.openapi import install_strict_openapi
 from evaluation.api.query import UNKNOWN_QUERY
+from evaluation.api_docs import install_api_docs
 from evaluation.auth import ensure_token
 from evaluation.errors import Conflict, Invalid, NotFound
+from evaluation.http_guard import BodyLimit, SecurityHeaders, TrustedHosts
 from evaluation.runner_protocol import RunnerError, TrialRunner
 from evaluation.settings import Settings
 from evaluation.store import Store
@@ -48,11 +55,31 @@ ERROR_STATUS = {NotFound: status.HTTP_404_NOT_FOUND, Conflict: status.HTTP_409_C
                 WorldError: status.HTTP_422_UNPROCESSABLE_CONTENT}
 ROUTERS = (sessions, trials, results, worlds, runs, live, health)  # modules of evaluation.api, under /api
 RunnerFactory = Callable[[Store, Settings], TrialRunner | None]
+ECHO_CHARS = 100  # of the offending input a 422 repeats
+
+
+def _sendable(value):
+    """``value`` with unpaired surrogates in its text written as ``\\udXXX`` (UTF-8 cannot carry them)."""
+    if isinstance(value, str):
+        return value.encode("utf-8", "backslashreplace").decode("utf-8")
+    if isinstance(value, dict):
+        return {_sendable(k): _sendable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_sendable(v) for v in value]
+    return value
+
+
+def _short(value):
+    """Echoed input cut to :data:`ECHO_CHARS` (as JSON text when it is not a string)."""
+    text = value if isinstance(value, str) else json.dumps(value)
+    if len(text) <= ECHO_CHARS:
+        return value
+    return text[:ECHO_CHARS] + f"... ({len(text)} characters)"
 
 
 def _error_handler(code: int):
     async def handler(request: Request, exc: Exception) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=code)
+        return JSONResponse({"detail": _sendable(str(exc))}, status_code=code)
 
     return handler
 
@@ -61,9 +88,11 @@ async def _validation_error(request: Request, exc: RequestValidationError) -> JS
     errors = exc.errors()
     unknown = next((e for e in errors if e["type"] == UNKNOWN_QUERY), None)
     if unknown is not None:  # one line naming them and the expected ones
-        return JSONResponse({"detail": unknown["msg"]}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
-    detail = finite(jsonable_encoder(errors), as_text=True)  # echoed NaN or inf input, sent as text
-    return JSONResponse({"detail": detail}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
+        detail = unknown["msg"]
+    else:  # echoed NaN or inf input is sent as text
+        detail = [{**e, "input": _short(e["input"])} if "input" in e else e
+                  for e in finite(jsonable_encoder(errors), as_text=True)]
+    return JSONResponse({"detail": _sendable(detail)}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
 
 
 def app_factory(settings: Settings | None = None, runner: TrialRunner | None = None, store: Store | None = None,
@@ -106,7 +135,8 @@ def app_factory(settings: Settings | None = None, runner: TrialRunner | None = N
             if opened is not None:
                 opened.close()
 
-    app = FastAPI(title="arena evaluation service", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app = FastAPI(title="arena evaluation service", version=__version__, description=DESCRIPTION, lifespan=lifespan,
+                  docs_url=None, redoc_url=None)
     install_strict_openapi(app)
     app.state.settings = settings
     for exc_type, code in ERROR_STATUS.items():
@@ -114,5 +144,10 @@ def app_factory(settings: Settings | None = None, runner: TrialRunner | None = N
     app.add_exception_handler(RequestValidationError, _validation_error)
     for module in ROUTERS:
         app.include_router(module.router, prefix="/api")
+    install_api_docs(app)
     mount_dashboard(app, settings.static_dir)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s)
+    if settings.allowed_hosts is not None:
+        app.add_middleware(TrustedHosts, allowed_hosts=settings.allowed_hosts)
+    app.add_middleware(SecurityHeaders)  # outermost: on the refusals above too
     return app

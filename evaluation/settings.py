@@ -53,6 +53,17 @@ class Settings(BaseSettings):
                                     description="the dashboard, served at / if the folder exists")
     worlds_dir: Path | None = Field(None, description="extra world YAML files, accepted by file stem")
     runs_dir: Path = Field(Path("runs"), description=f"training runs for the dashboard (${RUNS_ENV}, default ./runs)")
+    allowed_hosts: tuple[str, ...] | None = Field(
+        None, description="Host header names answered besides IP literals (``*.example.org`` patterns, ``*``: "
+                          "any); None: any (an app built in-process; ``arena serve`` always sets it)")
+    max_body_bytes: int = Field(1 << 20, ge=1, description="larger request bodies get 413, unread")
+    body_timeout_s: float = Field(30.0, gt=0, description="a request body must arrive within this (else 408)")
+    header_timeout_s: float = Field(10.0, gt=0, description="a connection must send a request head within this "
+                                                            "of opening or of its last response, else it is closed")
+    keep_alive_timeout_s: int = Field(5, ge=1, description="an idle keep-alive connection is closed after this")
+    max_header_bytes: int = Field(16 * 1024, ge=1024, description="larger request heads get 400")
+    max_connections: int | None = Field(None, ge=2, description="open connections past this close the oldest idle "
+                                                                "one; None: from the open-file soft limit (384 of 1024)")
 
     @field_validator("data_dir", "runs_dir")
     @classmethod
