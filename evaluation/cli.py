@@ -16,6 +16,10 @@ def register(subparsers) -> None:
                               description="Serve the evaluation API (OpenAPI docs at /docs) and dashboard; drive "
                                           "trials over Zenoh. Binds 127.0.0.1 unless told otherwise.")
     p.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default: {DEFAULT_HOST}, this machine only)")
+    p.add_argument("--allowed-host", action="append", default=[], metavar="NAME",
+                   help="a Host name clients may use besides IP literals, localhost and this machine's name "
+                        "(repeatable; '*.example.org' patterns; '*': any, e.g. behind a reverse proxy); other "
+                        "names get 400, so a DNS-rebinding page cannot read the API")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"TCP port (default: {DEFAULT_PORT})")
     p.add_argument("--db", metavar="URL", help="database URL (default: sqlite:///DATA_DIR/arena.db; "
                                                "PostgreSQL: postgresql+psycopg://user:pass@host/db)")
@@ -57,19 +61,22 @@ def serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from evaluation.app import app_factory
+    from evaluation.connection_guard import server_config
+    from evaluation.http_guard import host_names
     from evaluation.settings import Settings
 
     if not 0 < args.port < 65536:
         raise ValueError(f"--port must be 1-65535, got {args.port}")
     given = {"data_dir": args.data_dir, "db_url": args.db, "token_file": args.token_file, "worlds_dir": args.worlds_dir}
-    settings = Settings(**{name: value for name, value in given.items() if value is not None})
+    settings = Settings(allowed_hosts=host_names(args.host, args.allowed_host),
+                        **{name: value for name, value in given.items() if value is not None})
 
     def announce(store) -> None:
         print(f"arena serve: http://{args.host}:{args.port}/ (API docs at /docs), database "
               f"{store.engine.url.render_as_string(hide_password=True)}", flush=True)
 
     app = app_factory(settings, make_runner=_runner_factory(args), announce=announce)
-    server = uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning", lifespan="on"))
+    server = uvicorn.Server(server_config(app, settings, args.host, args.port, log_level="warning", lifespan="on"))
     reported = _StartupReported(app)
     logging.getLogger("uvicorn.error").addFilter(reported)
     try:
