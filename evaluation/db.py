@@ -9,6 +9,8 @@ programmatically, so users never need an ``alembic.ini``.
 
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
 
 import sqlalchemy as sa
@@ -48,8 +50,19 @@ def _redacted(url: str) -> str:
         return url
 
 
+def _owner_only(database: Path) -> None:
+    """The SQLite file made 0600 before SQLite opens it (created so when missing, else chmod-ed: a file left
+    world-readable by an older version or another umask); SQLite gives its -wal and -shm files the same mode."""
+    with contextlib.suppress(FileExistsError):
+        os.close(os.open(database, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    for path in (database, database.with_name(database.name + "-wal"), database.with_name(database.name + "-shm")):
+        if path.exists() and path.stat().st_uid == os.geteuid():
+            path.chmod(0o600)
+
+
 def create_engine(url: str) -> Engine:
-    """An engine for ``url``; for a SQLite file, its directory is created (owner-only) if missing."""
+    """An engine for ``url``; for a SQLite file, its directory is created (owner-only) if missing, and the file
+    is made owner-only (0600)."""
     try:
         parsed = make_url(url)
         sqlite = parsed.get_backend_name() == "sqlite"
@@ -60,7 +73,9 @@ def create_engine(url: str) -> Engine:
                             "postgresql+psycopg://user:password@host/dbname)") from None
     if sqlite:
         if parsed.database and parsed.database != ":memory:":
-            Path(parsed.database).expanduser().parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+            database = Path(parsed.database).expanduser()
+            database.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
+            _owner_only(database)
         _sqlite_pragmas(engine)
     return engine
 

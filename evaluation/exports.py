@@ -1,4 +1,8 @@
-"""Trial data as CSV (one row per trial) and JSON (sessions, trials, events; per trial also samples)."""
+"""Trial data as CSV (one row per trial) and JSON (sessions, trials, events; per trial also samples).
+
+A CSV text cell that a spreadsheet would run as a formula (it starts with ``= + - @``, a tab or a carriage
+return) is written with a leading ``'``, so opening an export never runs an operator's or attacker's text.
+"""
 
 from __future__ import annotations
 
@@ -34,12 +38,21 @@ class TrialExport(BaseModel):
     events: list[EventOut]
 
 
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def inert(value: object) -> object:
+    """A CSV cell no spreadsheet runs as a formula: text starting with one of :data:`FORMULA_STARTS` gets a
+    leading ``'``; numbers (a negative coordinate too) stay numbers."""
+    return "'" + value if isinstance(value, str) and value.startswith(FORMULA_STARTS) else value
+
+
 def _cell(value: object) -> object:
     if value is None:
         return ""
     if isinstance(value, datetime):
         return value.isoformat()
-    return getattr(value, "value", value)  # enums as their value
+    return inert(getattr(value, "value", value))  # enums as their value
 
 
 def trials_csv(trials: Iterable[TrialOut], sessions: Mapping[int, SessionOut]) -> str:

@@ -38,7 +38,7 @@ Algorithm = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.+
                      AfterValidator(str.lower)]
 WorldName = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", min_length=1, max_length=64)]
 Namespace = Annotated[str, StringConstraints(max_length=64), AfterValidator(check_namespace)]
-Hash = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9:+/=_.-]*$", max_length=128)]
+Hash = Annotated[str, StringConstraints(pattern=r"^([A-Za-z0-9][A-Za-z0-9:+/=_.-]*)?$", max_length=128)]  # no formula
 Id = Annotated[int, Field(ge=1, le=MAX_ID)]
 
 

@@ -2,7 +2,8 @@
 and LaTeX (booktabs), ready to paste into a paper.
 
 CSV carries the raw numbers; HTML and LaTeX carry formatted cells and a caption stating the definitions.
-User text (world and algorithm names) is escaped for HTML and LaTeX.
+User text (world and algorithm names) is escaped for HTML and LaTeX, and made inert for spreadsheets in CSV
+(:func:`evaluation.exports.inert`).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import csv
 import html
 import io
 
+from evaluation.exports import inert
 from evaluation.stats import Stats, StatsRow
 
 CSV_COLUMNS = ["world", "algorithm", "trials", "successes", "success_rate", "success_ci95_low", "success_ci95_high",
@@ -34,7 +36,7 @@ def to_csv(stats: Stats) -> str:
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
     for r in stats.rows:
-        writer.writerow(["" if v is None else v for v in (
+        writer.writerow(["" if v is None else inert(v) for v in (
             r.world, r.algorithm, r.trials, r.successes, r.success_rate, *(r.success_ci95 or (None, None)),
             r.episode_time_mean,
             r.episode_time_std, r.spl, r.path_length_mean, r.collisions, r.timeouts, r.excluded)])

@@ -9,6 +9,7 @@ only names the scan found are served, so no request can read a file outside the 
 
 from __future__ import annotations
 
+import csv
 import json
 from datetime import UTC, datetime
 from pathlib import Path
@@ -18,6 +19,7 @@ from pydantic import BaseModel, Field
 
 from agent.metrics import read_metrics
 from agent.run_files import CONFIG, METRICS
+from domain.json_safe import finite
 from evaluation.api.deps import READ_NO_QUERY, SettingsDep, errors
 
 PATTERNS = [f"*/{METRICS}", f"*/*/{METRICS}", f"*/*/*/{METRICS}"]
@@ -41,10 +43,11 @@ class EpisodesOut(BaseModel):
 
     run: RunOut
     episode: list[int]
-    reward: list[float] = Field(description="the episode's return (sum of rewards)")
+    reward: list[float | None] = Field(description="the episode's return (sum of rewards); null where the file "
+                                               "holds NaN or infinity")
     outcome: list[str] = Field(description="success, collision or timeout")
     steps: list[int]
-    epsilon: list[float]
+    epsilon: list[float | None] = Field(description="null where the file holds NaN or infinity")
 
 
 def _config(run_dir: Path) -> dict:
@@ -104,8 +107,9 @@ def run_episodes(name: str, settings: SettingsDep) -> EpisodesOut:
     metrics, run = found
     try:
         records = read_metrics(metrics)
-    except (OSError, ValueError) as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from None
-    return EpisodesOut(run=run, episode=[r.episode for r in records], reward=[r.ret for r in records],
+    except (OSError, ValueError, csv.Error) as exc:  # csv.Error: e.g. a field over csv.field_size_limit()
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=f"{metrics.name} of run {name!r}: "
+                            f"{str(exc)[:200]}") from None
+    return EpisodesOut(run=run, episode=[r.episode for r in records], reward=finite([r.ret for r in records]),
                        outcome=[r.outcome for r in records], steps=[r.steps for r in records],
-                       epsilon=[r.epsilon for r in records])
+                       epsilon=finite([r.epsilon for r in records]))
