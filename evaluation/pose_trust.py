@@ -6,7 +6,8 @@
   ``jump_margin`` (the tracker's noise and latency jitter). Stamps are forgeable too, so a pose whose stamp
   runs ahead of the wall clock since the trial began by more than ``max_clock_rate`` (the simulator's
   ``--speed`` runs its clock faster) plus ``clock_slack`` is refused as well: a forged stamp can neither buy a
-  long jump nor time a trial out. Refused poses are left out of the trial and listed in its event log.
+  long jump nor time a trial out. Each source's clock is measured from its own first pose (a real robot's
+  clock and the camera host's need not agree). Refused poses are left out of the trial and listed in its event log.
 * :func:`disagreement` compares the two sources before a success is decided, where the robot has both.
   Their frames need not agree (a real robot's odometry starts wherever it was switched on; the simulator's
   starts at the world pose), so the other source's displacement since the trial began is carried into the
@@ -49,19 +50,19 @@ class PoseGate:
     """One source's poses within a trial: the first (or the ``reference`` from before it) is believed, each
     next one only if a Burger could have made the move."""
 
-    def __init__(self, rules: TrustRules, t0: float, wall0: float, reference: Accepted | None = None) -> None:
-        self.rules, self.t0, self.wall0 = rules, t0, wall0
+    def __init__(self, rules: TrustRules, reference: Accepted | None = None) -> None:
+        self.rules = rules
         self.start = self.last = reference
         self.path_length = 0.0
 
     def refuse(self, x: float, y: float, t: float, received: float) -> str | None:
         """Why this pose is not believed (None: it is)."""
-        r = self.rules
-        ahead = (t - self.t0) - r.max_clock_rate * (received - self.wall0)
-        if ahead > r.clock_slack:
-            return f"stamp {ahead:.1f} s ahead of the wall clock"
         if self.last is None:
             return None
+        r, start = self.rules, self.start
+        ahead = (t - start.t) - r.max_clock_rate * (received - start.received)
+        if ahead > r.clock_slack:
+            return f"stamp {ahead:.1f} s ahead of the wall clock"
         reach = r.max_speed * max(0.0, t - self.last.t) + r.jump_margin
         jump = math.hypot(x - self.last.x, y - self.last.y)
         return f"jump of {jump:.2f} m in {t - self.last.t:.3f} s (at most {reach:.2f} m)" if jump > reach else None

@@ -324,7 +324,7 @@ class Runner:
         start = robot.poses[self.config.pose_source]
         watch = TrialWatch(trial, robot.ns, world, self.config.rules, start.t, (start.x, start.y), self.config.sim,
                            trust=self.config.trust, decisive=self.config.pose_source,
-                           references=self._references(robot), wall0=start.received)
+                           references=self._references(robot))
         robot.watch, robot.confirmed = watch, False
         self.writer.sample(trial.id, Sample(start.t, start.x, start.y, start.yaw, self.config.pose_source))
         goal = self.bus.publish_goal(robot.ns, trial.goal.x, trial.goal.y, start.t)

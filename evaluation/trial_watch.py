@@ -44,8 +44,7 @@ EVENTS_KEPT = 10  # refused poses listed one by one in the event log; the rest a
 class TrialWatch:
     def __init__(self, trial: TrialOut, namespace: str, world: World, rules: TrialRules, t0: float,
                  start_xy: tuple[float, float], sim: bool, *, trust: TrustRules | None = None,
-                 decisive: str = "tracker", references: dict[str, Accepted] | None = None,
-                 wall0: float = 0.0) -> None:
+                 decisive: str = "tracker", references: dict[str, Accepted] | None = None) -> None:
         self.trial, self.ns, self.world, self.rules = trial, namespace, world, rules
         self.goal = (trial.goal.x, trial.goal.y)
         self.t0 = self.last_t = t0
@@ -58,7 +57,7 @@ class TrialWatch:
         self.stall = StallWatch(rules)
         self.ending: Ending | None = None
         self.trust, self.decisive = trust, decisive
-        self.gates = {source: PoseGate(trust, t0, wall0, (references or {}).get(source))
+        self.gates = {source: PoseGate(trust, (references or {}).get(source))
                       for source in ("tracker", "odom")} if trust is not None else {}
         self.refused: list[dict] = []  # the first EVENTS_KEPT refused poses and unconfirmed arrivals
         self.n_refused = self.n_unconfirmed = 0

@@ -69,7 +69,7 @@ def _watch(decisive: str = "tracker", references: dict[str, Accepted] | None = N
                      path_length=None, min_clearance=None, n_commands=None, shortest_path=None)
     refs = references or {decisive: Accepted(0.0, 0.0, 0.0, 0.0, 0.0)}
     return TrialWatch(trial, "tb3_1", load_world("stage1"), TrialRules(), 0.0, (0.0, 0.0), True, trust=TRUST,
-                      decisive=decisive, references=refs, wall0=0.0)
+                      decisive=decisive, references=refs)
 
 
 def _drive(watch: TrialWatch, odom, *, speed: float = 0.2, hz: float = 30.0):
