@@ -7,7 +7,9 @@ the runner drives a trial in its own threads. A runner refusal (robot busy, not 
 lost) is a :class:`RunnerError` and reaches the client as HTTP 409 with its message.
 
 A runner that follows robots also exposes ``hub``, an :class:`evaluation.live_hub.LiveHub` it feeds, which
-``/api/live/*`` (:mod:`evaluation.api.live`) serve; without one those answer 503.
+``/api/live/*`` (:mod:`evaluation.api.live`) serve; without one those answer 503. Such a runner follows only
+the robots it is told of, and exposes ``track(namespace)``: call it when a session names a robot, so the robot
+is followed at once (the runner also reads the sessions' namespaces from the store about once a second).
 ``evaluation.runner.create_runner(store, zenoh_options, settings)`` builds the runner for ``arena serve``.
 """
 
