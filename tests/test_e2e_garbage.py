@@ -202,3 +202,53 @@ def test_garbage_on_every_key_is_counted_and_no_part_crashes_or_stalls(pipe):
         assert math.dist(start, (0.0, 0.0)) < 0.15, f"trial {trial['id']} started at {start}, not at the spawn"
     pipe.check_alive()
 
+
+
+def _folder_bytes(path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def test_oversized_scans_and_deep_statuses_during_a_trial_are_refused_not_stored(pipe):
+    """Proves: three 40 MB scans sent during a trial are refused by the service and the agent before decoding
+    (counted per key) and never stored (the data folder grew from 4.5 to 161 MB); agent statuses nested 300
+    and 900 deep are refused (one made /api/live/state answer 500, the other logged a RecursionError traceback
+    per message); the live state keeps answering with the agent's real status and the trial ends validly."""
+    model = shipped_model("ddqn_stage1")
+    pipe.start_service(pose="tracker")
+    pipe.start_scene(WORLD)
+    pipe.start_agent(model, pose="tracker")
+    session = pipe.api.post("/api/sessions", {"name": "oversized", "world": WORLD, "algorithm": "ddqn",
+                                              "robot_namespace": NS, "trials_per_goal": 1,
+                                              "goals": [{"x": x, "y": y} for x, y in GOALS[:1]]})
+    start_next_trial(pipe, session["id"])
+    wait_until(lambda: (_live(pipe).get("agent") or {}).get("status"), 10, "the agent's status", period=0.2,
+               check=pipe.check_alive)
+    agent_before = _agent_malformed(pipe)
+    size_before = _folder_bytes(pipe.data_dir)
+    huge = codecs.encode_scan(np.full(10_000_000, 2.0, np.float32), T)  # 40 MB
+    deep = [('{"state": "driving", "x": ' + "[" * d + "]" * d + "}").encode() for d in (300, 900)]
+
+    sender = open_session()
+    try:
+        for _ in range(3):
+            sender.put(keys.scan(NS), huge, congestion_control=zenoh.CongestionControl.BLOCK)
+        for payload in deep:
+            sender.put(keys.agent_status(NS), payload, congestion_control=zenoh.CongestionControl.BLOCK)
+    finally:
+        sender.close()
+    def refused() -> tuple[int, int]:
+        malformed = pipe.api.get("/api/health")["malformed"]
+        return malformed.get(keys.scan(NS), 0), malformed.get(keys.agent_status(NS), 0)
+
+    wait_until(lambda: refused() == (3, 2), 20, "the service to refuse every oversized payload", period=0.2,
+               check=pipe.check_alive, detail=lambda: f"refused (scans, statuses): {refused()}")
+    time.sleep(1.0)  # the agent publishes its status at least every 0.5 s
+    status = _live(pipe)["agent"]["status"]
+    assert status["namespace"] == NS and status["malformed"] - agent_before == 3
+
+    done = wait_until(lambda: finished_trials(pipe, session["id"]), 120, "the trial to finish", period=0.2,
+                      check=pipe.check_alive)
+    assert [t["outcome"] for t in done] and all(t["outcome"] in VALID for t in done)
+    grown = _folder_bytes(pipe.data_dir) - size_before
+    assert grown < 5e6, f"the data folder grew by {grown / 1e6:.1f} MB"
+    assert not any("Traceback" in line for line in pipe.live["serve"].lines)
