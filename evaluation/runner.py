@@ -170,14 +170,17 @@ class Runner:
     def _watch_poses(self) -> None:
         """Interrupt trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds)."""
         source, limit = self.config.pose_source, self.config.pose_timeout
-        refreshed = time.monotonic()
+        refreshed, failing = time.monotonic(), False
         while not self._stopping.wait(min(0.05, limit / 5)):
             if time.monotonic() - refreshed >= self.config.session_refresh:
                 refreshed = time.monotonic()
                 try:
                     self._refresh_sessions()
-                except Exception:  # the store may be busy or gone for a moment; the next round tries again
-                    log.exception("reading the sessions' robot namespaces failed")
+                    failing = False
+                except Exception:  # the store may be busy or gone for a while; the next round tries again
+                    if not failing:
+                        log.exception("reading the sessions' robot namespaces failed (retried quietly)")
+                    failing = True
             with self._cond:
                 for robot in [r for r in self._robots.values() if r.watch is not None]:
                     seen = robot.poses.get(source)
