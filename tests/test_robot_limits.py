@@ -21,6 +21,7 @@ from agent.model_file import action_spec, load_model, observation_spec, save_mod
 from agent.networks import PAPER_NETWORK, build_q_network
 from arena.processes import ProcessGroup, arena_argv
 from domain.task import TaskConfig
+from sim import kinematics
 from wire import codecs, keys, limits
 from wire.session import open_session
 from wire.subscriber import decode_json, subscribe
@@ -74,6 +75,13 @@ def _drain(q: queue.Queue) -> list:
     while not q.empty():
         out.append(q.get_nowait())
     return out
+
+
+def test_the_wire_limits_are_the_simulated_firmwares():
+    assert (limits.MAX_LINEAR, limits.MAX_ANGULAR) == (kinematics.MAX_LINEAR, kinematics.MAX_ANGULAR)
+    assert limits.clamp_twist(-1e300, 1e300) == (-limits.MAX_LINEAR, limits.MAX_ANGULAR)
+    assert limits.clamp_twist(0.1, float("nan")) == limits.clamp_twist(float("inf"), 0.5) == (0.0, 0.0)
+    assert limits.clamp_twist(0.15, -1.5) == (0.15, -1.5)
 
 
 @pytest.mark.parametrize("huge", [1e3, 1e300])

@@ -47,8 +47,9 @@ MAX_BYTES = {
     "sensor_msgs/msg/CompressedImage": 32 + MAX_FRAME_ID + MAX_FORMAT + MAX_IMAGE_BYTES + _PAD,
 }
 
-MAX_LINEAR = 0.22  # m/s: the Burger's top speed, where its firmware clamps the commanded linear velocity
-MAX_ANGULAR = 2.84  # rad/s: its firmware's clamp on the commanded angular velocity
+# The Burger's firmware clamps, as sim.kinematics models them (test_robot_limits keeps the two equal).
+MAX_LINEAR = 0.22  # m/s: its top speed, where the firmware clamps the commanded linear velocity
+MAX_ANGULAR = 2.84  # rad/s: the firmware's clamp on the commanded angular velocity
 
 
 def max_payload(key: str) -> int:
