@@ -8,7 +8,7 @@ import argparse
 import json
 from pathlib import Path
 
-from arena.demo import add_pipeline_args, zenoh_flags
+from arena.demo import add_pipeline_args, start_secure_router, zenoh_flags
 from arena.pipeline import Pipeline
 
 WORLDS = ("stage1", "stage2", "stage3")
@@ -65,6 +65,8 @@ def run_reproduce(args: argparse.Namespace) -> int:
     sessions: list[int] = []
     every_part, service_only = zenoh_flags(args)
     with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=every_part, echo=not args.quiet) as pipe:
+        if args.secure:
+            start_secure_router(pipe, every_part)
         pipe.start_service(extra=service_only)
         for world in args.worlds:
             pipe.start_scene(world, ideal=args.ideal)
