@@ -55,8 +55,8 @@ MALFORMED = MalformedCounter()
 
 
 class CallbackErrors:
-    """Rate-limited log of failing callbacks per key: the first failure, then every
-    :data:`ERROR_SUMMARY_PERIOD` s at most one line with how many failed since."""
+    """Rate-limited log of failing callbacks per key, one line each, no traceback: the first failure, then at
+    most one line per ``period`` (written at the first failure after it) with how many failed since."""
 
     def __init__(self, period: float = ERROR_SUMMARY_PERIOD, clock=time.monotonic) -> None:
         self.period, self.clock = period, clock
