@@ -145,10 +145,15 @@ class RobotBus:
         except Exception:  # never into Zenoh's thread
             log.exception("liveliness callback for %s failed", key)
 
-    def query_alive(self, ns: str) -> None:
+    def query_alive(self, ns: str, timeout: float | None = None) -> None:
         """Ask for the agent's liveliness token of ``ns``, which is followed only now (its announcement, if
-        any, was dropped or forgotten); a live one is reported as ``on_agent_alive(ns, True)``."""
-        self.session.liveliness().get(keys.agent_alive(ns), handler=self._alive_reply)
+        any, was dropped or forgotten); a live one is reported as ``on_agent_alive(ns, True)``. With
+        ``timeout``, return once the answers are in (at most that many seconds)."""
+        if timeout is None:
+            self.session.liveliness().get(keys.agent_alive(ns), handler=self._alive_reply)
+            return
+        for reply in self.session.liveliness().get(keys.agent_alive(ns), timeout=timeout):
+            self._alive_reply(reply)
 
     def _alive_reply(self, reply: zenoh.Reply) -> None:
         if reply.ok is not None:

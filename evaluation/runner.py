@@ -55,6 +55,7 @@ from wire.session import ZenohOptions, open_session
 log = logging.getLogger(__name__)
 
 FINISH_WAIT = 10.0  # s an abort waits for the trial to be closed in the store
+FIRST_HEARD_WAIT = 1.0  # s a trial request waits for a robot followed only now to be heard
 
 
 class Runner:
@@ -85,10 +86,24 @@ class Runner:
             self.bus.query_alive(ns)
         return robot
 
-    def track(self, ns: str) -> None:
-        """Follow robot ``ns`` from now on (a session names it); its agent's liveliness is asked for."""
-        if self.namespaces.track(ns):
-            self.bus.query_alive(keys.check_namespace(ns))
+    def track(self, ns: str, wait: float = 0.0) -> None:
+        """Follow robot ``ns`` from now on (a session names it); its agent's liveliness is asked for. With
+        ``wait``, a robot not heard yet gets up to that many seconds to be found alive and send a pose, so a
+        trial request for a session created a moment ago need not be refused."""
+        ns = keys.check_namespace(ns)
+        newly = self.namespaces.track(ns)
+        with self._cond:
+            heard = ns in self._robots
+        if heard and not newly:
+            return
+        if not wait:
+            if newly:
+                self.bus.query_alive(ns)
+            return
+        self.bus.query_alive(ns, timeout=wait)
+        with self._cond:
+            self._cond.wait_for(lambda: (r := self._robots.get(ns)) is not None and self.config.pose_source in r.poses,
+                                wait)
 
     def _refresh_sessions(self) -> None:
         for ns in self.namespaces.set_sessions(self.store.session_namespaces()):
@@ -237,7 +252,7 @@ class Runner:
     # --- the API's requests (worker threads) -------------------------------------------------------------
 
     def start_trial(self, session: SessionOut, slot: Slot, operator: str) -> TrialOut:
-        self.track(session.robot_namespace)
+        self.track(session.robot_namespace, FIRST_HEARD_WAIT)
         return self._start(session, slot, operator or "operator")
 
     def abort_trial(self, trial: TrialOut, operator: str, reason: str) -> None:
@@ -261,7 +276,7 @@ class Runner:
     def confirm_at_start(self, session: SessionOut, operator: str) -> None:
         if self.config.sim:
             return  # the runner puts virtual robots at the start itself
-        self.track(session.robot_namespace)
+        self.track(session.robot_namespace, FIRST_HEARD_WAIT)
         spawn = self._world(session).spawn
         with self._cond:
             robot = self._robot(session.robot_namespace)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 
 import pytest
 from eval_scripted_robot import ScriptedRobot
@@ -16,7 +17,6 @@ from evaluation.namespaces import LruMap
 from evaluation.runner import Runner
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_options import add_runner_args, runner_config
-from evaluation.runner_protocol import RunnerError
 from evaluation.schemas import Plan, Point, SessionCreate
 from evaluation.store import Store
 from wire import codecs, keys
@@ -73,23 +73,26 @@ def test_made_up_namespaces_are_dropped_before_anything_is_kept(store, runner):
         publisher.close()
 
 
-def test_a_session_created_while_the_service_runs_is_followed_and_runs(store, runner):
+def test_a_session_created_while_the_service_runs_is_followed(store, runner):
     r = runner()
-    robot = ScriptedRobot("tb3_7", "drive", velocity=0.2)  # a Burger's speed: the default trust rules apply
+    robot = ScriptedRobot("tb3_7", "stay")
     try:
         wait_until(lambda: r.namespaces.dropped > 10, 10.0, "the unknown robot's messages to be dropped")
         assert "tb3_7" not in r._robots
-        session = _session(store, "tb3_7")
-        wait_until(lambda: (s := r._robots.get("tb3_7")) is not None and s.agent_alive, 5.0,
+        _session(store, "tb3_7")  # as the API creates it: the runner is not told
+        wait_until(lambda: (s := r._robots.get("tb3_7")) is not None and s.agent_alive and "tracker" in s.poses, 5.0,
                    "the runner to follow the new session's robot and learn that its agent is alive")
+    finally:
+        robot.close()
 
-        def start():
-            try:
-                return r.start_trial(session, session.next_slot, "tester")
-            except RunnerError:
-                return None
 
-        trial = wait_until(start, 10.0, "the trial to start")
+def test_a_trial_starts_at_once_on_the_robot_of_a_session_created_a_moment_ago(store, runner):
+    r = runner(session_refresh=60.0)  # no help from the periodic read of the sessions
+    robot = ScriptedRobot("tb3_7", "drive", velocity=0.2)  # a Burger's speed: the default trust rules apply
+    try:
+        wait_until(lambda: r.namespaces.dropped > 10, 10.0, "the unknown robot's messages to be dropped")
+        session = _session(store, "tb3_7")
+        trial = r.start_trial(session, session.next_slot, "tester")  # no retry: the first request starts it
         trial = wait_until(lambda: (t := store.get_trial(trial.id)).outcome and t, 30.0, "the trial to end")
     finally:
         robot.close()
@@ -100,12 +103,12 @@ def test_idle_robots_beyond_the_cap_are_forgotten_least_recently_heard_first(run
     r = runner(robots=("r1", "r2", "r3", "r4"), max_robots=3)
     publisher = open_session()
     try:
-        def heard(ns: str) -> bool:
+        wait_until(lambda: _publish_poses(publisher, ["r1"]) or "r1" in r._robots, 10.0, "the mesh to connect")
+        time.sleep(0.5)  # the repeated r1 poses have all landed
+        for ns in ("r2", "r3", "r1", "r4"):  # one pose each, so none arrives late and reorders the map
             _publish_poses(publisher, [ns])
-            return ns in r._robots and next(reversed(r._robots)) == ns
-
-        for ns in ("r1", "r2", "r3", "r1", "r4"):
-            wait_until(lambda: heard(ns), 10.0, f"{ns} to be heard")  # noqa: B023 (called at once)
+            wait_until(lambda: next(reversed(r._robots)) == ns and ns in r.hub.state()["robots"],  # noqa: B023
+                       10.0, f"{ns} to be heard")
         assert list(r._robots) == ["r3", "r1", "r4"]
         assert set(r.hub.state()["robots"]) == {"r3", "r1", "r4"}
     finally:
