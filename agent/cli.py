@@ -85,6 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--pose", choices=["tracker", "odom"], default="tracker",
                    help="pose source: the overhead tracker's tracked_pose, or odom (simulation) (default tracker)")
     r.add_argument("--max-age", type=float, default=0.5, help="hold when scan or pose is older than this, s (default 0.5)")
+    r.add_argument("--world", help="the arena it drives in (shipped name or YAML): goals outside its bounds are "
+                                   "refused (default: any goal within 100 m of the origin)")
     add_zenoh_args(r)
     r.set_defaults(func=_agent_run)
 

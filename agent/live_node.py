@@ -2,7 +2,7 @@
 
 Subscribes ``scan``, the pose (``tracked_pose`` from the overhead tracker, or ``odom`` in simulation),
 ``goal_pose`` and, with the tracker, its JSON status; publishes one ``cmd_vel`` per scan, held to the
-Burger's limits (:func:`wire.limits.clamp_twist`) whatever the model's actions ask. A watchdog tick
+Burger's limits (:func:`domain.robot.clamp_twist`) whatever the model's actions ask. A watchdog tick
 (10 Hz) re-decides when scans stop coming, so the robot is told to stop within about ``max_age`` + 0.1 s of
 its last fresh input. It holds a liveliness token (``arena/NS/agent/alive``) and publishes a JSON status on
 ``arena/NS/agent/status`` at least twice a second. On SIGINT/SIGTERM it sends a zero Twist and closes.
@@ -19,8 +19,8 @@ import time
 import zenoh
 
 from agent.live import Decision, LivePolicy
+from domain.robot import clamp_twist
 from wire import codecs, keys
-from wire.limits import clamp_twist
 from wire.subscriber import MALFORMED, decode_json, subscribe
 
 log = logging.getLogger(__name__)
@@ -132,8 +132,13 @@ def run_agent(args: argparse.Namespace) -> int:
         raise ValueError(f"--max-age must be > 0, got {args.max_age}")
     configure_torch_for_cpu(1)
     model = load_model(args.model)
+    bounds = {}
+    if getattr(args, "world", None):
+        from domain.world import load_world
+
+        bounds = {"goal_bounds": load_world(args.world).bounds}
     policy = LivePolicy(model, task_config(model.metadata.get("task", "paper")), max_age=args.max_age,
-                        use_tracker=args.pose == "tracker")
+                        use_tracker=args.pose == "tracker", **bounds)
     shutdown = Shutdown()
     session = open_session(zenoh_options(args))
     node = AgentNode(session, policy, args.namespace, args.pose)

@@ -42,6 +42,7 @@ class Pipeline:
     group: ProcessGroup = field(init=False)
     api: EvaluationClient = field(init=False)
     live: dict[str, Child] = field(default_factory=dict, init=False)  # parts that must stay up
+    world: str | None = field(default=None, init=False)  # the scene's world, once started
 
     def __post_init__(self) -> None:
         self.data_dir.mkdir(parents=True, exist_ok=True)
@@ -92,6 +93,7 @@ class Pipeline:
             resolution = "1920x1080" if max(b.xmax - b.xmin, b.ymax - b.ymin) >= 3.9 else "1280x720"
         self.stop("tracker")
         self.stop("robot")
+        self.world = world  # the agents started next refuse goals outside its bounds
         camera = self.data_dir / f"camera-{Path(world).stem}.yaml"
         self._start("robot", "sim", "robot", "--world", world, "--namespace", self.namespace, "--camera",
                             "--marker-id", str(self.marker_id), "--speed", str(self.speed), "--resolution", resolution,
@@ -119,7 +121,9 @@ class Pipeline:
         ns = self.namespace if namespace is None else namespace
         name = "agent" if ns == self.namespace else f"agent {ns}"
         self.stop(name)
-        return self._start(name, "agent", "run", "--model", model, "--namespace", ns, "--pose", pose, ready="ready")
+        world = ["--world", self.world] if self.world else []
+        return self._start(name, "agent", "run", "--model", model, "--namespace", ns, "--pose", pose, *world,
+                           ready="ready")
 
     def run_session(self, *, name: str, world: str, algorithm: str, model: str, trials_per_goal: int,
                     progress=None, timeout_per_trial: float = 150.0, stop=None) -> SessionOut:

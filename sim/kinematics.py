@@ -22,11 +22,10 @@ from pydantic import Field
 from domain.config import FrozenConfig
 from domain.geometry import wrap_angle
 from domain.robot import FOOTPRINT_RADIUS as ROBOT_RADIUS  # noqa: F401 (re-exported: the Burger as a disk, m)
+from domain.robot import MAX_ANGULAR, MAX_LINEAR
 
 WHEEL_SEPARATION = 0.160  # m
 MAX_WHEEL_SPEED = 0.22  # m/s, the Burger's top wheel speed
-MAX_LINEAR = 0.22  # m/s, the firmware's clamp on the commanded linear velocity (Burger)
-MAX_ANGULAR = 2.84  # rad/s, the firmware's clamp on the commanded angular velocity (Burger)
 
 
 class Realism(FrozenConfig):

@@ -1,7 +1,7 @@
 """The virtual robot: a TurtleBot3 Burger with a Zenoh bridge, as far as the rest of the system can tell.
 
 It subscribes ``cmd_vel`` (each twist held to the Burger's limits, 0.22 m/s and 2.84 rad/s, as its firmware
-does, whatever the model: :func:`wire.limits.clamp_twist`), publishes a 360-beam ``scan`` at 5 Hz and wheel
+does, whatever the model: :func:`domain.robot.clamp_twist`), publishes a 360-beam ``scan`` at 5 Hz and wheel
 odometry ``odom`` at 30 Hz, stops when no command arrived for 0.5 s (as the real robot's motor timeout does),
 stops on collision and when its centre leaves the arena's bounds (a world whose walls leave gaps), reports
 both on ``arena/NS/sim/event`` and stays stopped until reset, and can be reset to its spawn or a given pose
@@ -49,10 +49,10 @@ from pydantic import Field
 
 from domain.config import FrozenConfig
 from domain.geometry import Obstacles, wrap_angle
+from domain.robot import clamp_twist
 from domain.world import World
 from sim import kinematics, lidar
 from wire import codecs, keys
-from wire.limits import clamp_twist
 from wire.subscriber import decode_json, subscribe
 
 log = logging.getLogger(__name__)

@@ -69,11 +69,18 @@ def processes(zenoh_ports):
 
 def test_live_agent_drives_the_virtual_robot_to_a_stage1_goal(processes):
     group, session = processes
-    agent = group.start("agent", arena_argv("agent", "run", "--model", MODEL, "--namespace", NS, "--pose", "odom"))
+    agent = group.start("agent", arena_argv("agent", "run", "--model", MODEL, "--namespace", NS, "--pose", "odom",
+                                            "--world", "stage1"))
     group.wait_for_line(agent, "ready", timeout=60)
     watch = Watch(session)
     tokens = list(session.liveliness().get(keys.agent_alive(NS), timeout=5.0))
     assert [str(t.ok.key_expr) for t in tokens] == [keys.agent_alive(NS)]
+    # --world stage1: a goal beyond its walls (x = 2.5 m, the arena ends at 1.85) is refused
+    outside = session.declare_publisher(keys.goal_pose(NS))
+    wait_until(lambda: outside.put(codecs.encode_pose_stamped(2.5, 0.0, 0.0, time.time(), frame_id="map"))
+               or "outside the bounds" in (watch.status.get("goal_refusal") or ""), 30, "the refusal",
+               detail=watch.describe)
+    assert watch.status.get("goal") is None
     goal = (-1.0, 1.2)  # behind and to the left of the spawn (0, 0, facing +x): the policy must turn
     _send_goal(session, watch, *goal)
     wait_until(lambda: watch.odom and math.hypot(watch.odom.x - goal[0], watch.odom.y - goal[1]) < 0.25,

@@ -20,9 +20,10 @@ from agent.live_node import AgentNode
 from agent.model_file import action_spec, load_model, observation_spec, save_model
 from agent.networks import PAPER_NETWORK, build_q_network
 from arena.processes import ProcessGroup, arena_argv
+from domain import robot as limits
 from domain.task import TaskConfig
 from sim import kinematics
-from wire import codecs, keys, limits
+from wire import codecs, keys
 from wire.session import open_session
 from wire.subscriber import decode_json, subscribe
 
@@ -77,8 +78,9 @@ def _drain(q: queue.Queue) -> list:
     return out
 
 
-def test_the_wire_limits_are_the_simulated_firmwares():
-    assert (limits.MAX_LINEAR, limits.MAX_ANGULAR) == (kinematics.MAX_LINEAR, kinematics.MAX_ANGULAR)
+def test_clamp_twist_holds_commands_to_the_burgers_limits():
+    assert (limits.MAX_LINEAR, limits.MAX_ANGULAR) == (0.22, 2.84)
+    assert kinematics.Realism.realistic().max_linear == limits.MAX_LINEAR  # the simulated firmware clamps the same
     assert limits.clamp_twist(-1e300, 1e300) == (-limits.MAX_LINEAR, limits.MAX_ANGULAR)
     assert limits.clamp_twist(0.1, float("nan")) == limits.clamp_twist(float("inf"), 0.5) == (0.0, 0.0)
     assert limits.clamp_twist(0.15, -1.5) == (0.15, -1.5)

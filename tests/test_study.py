@@ -17,7 +17,7 @@ from agent.train import train
 from agent.value_log import read_values
 from study import analysis
 from study.executors import RayExecutor
-from study.jobs import DONE, TrainJob
+from study.jobs import DONE
 from study.schedule import plan_jobs, run_plan
 from study.spec import StudySpec, load_or_store
 

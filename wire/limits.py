@@ -1,4 +1,4 @@
-"""How much any message may carry: the size caps per message type and the robot's velocity limits.
+"""How much any message may carry: the size caps per message type.
 
 Every subscriber (:func:`wire.subscriber.subscribe`) refuses a payload over its key's cap before decoding it, and
 :func:`wire.codecs.decode` refuses one over its type's cap, so a 40 MB "scan" is neither decoded nor stored.
@@ -16,13 +16,11 @@ The caps are the largest message a real sender could plausibly need, with room t
   :data:`MAX_JSON_DEPTH` deep (they nest 3 deep; Python's json module and everything that walks a decoded value
   recurse, so a 900-deep document must never be decoded).
 
-A twist on ``cmd_vel`` is held to the Burger's limits (:func:`clamp_twist`) by the agent before it publishes and
-by the virtual robot when it receives one, as the Burger's firmware does.
+(How fast a twist on ``cmd_vel`` may drive the robot is the robot's business: :func:`domain.robot.clamp_twist`.)
 """
 
 from __future__ import annotations
 
-import math
 import re
 
 import numpy as np
@@ -47,10 +45,6 @@ MAX_BYTES = {
     "sensor_msgs/msg/CompressedImage": 32 + MAX_FRAME_ID + MAX_FORMAT + MAX_IMAGE_BYTES + _PAD,
 }
 
-# The Burger's firmware clamps, as sim.kinematics models them (test_robot_limits keeps the two equal).
-MAX_LINEAR = 0.22  # m/s: its top speed, where the firmware clamps the commanded linear velocity
-MAX_ANGULAR = 2.84  # rad/s: the firmware's clamp on the commanded angular velocity
-
 
 def max_payload(key: str) -> int:
     """The cap in bytes for payloads on ``key`` (a key or the key expression a subscriber declares)."""
@@ -73,9 +67,3 @@ def json_depth(data: bytes) -> int:
     steps = np.isin(codes, _OPEN).astype(np.int64) - np.isin(codes, _CLOSE)
     return int(np.cumsum(steps).max(initial=0))
 
-
-def clamp_twist(linear: float, angular: float) -> tuple[float, float]:
-    """(linear, angular) held to the Burger's limits; a non-finite value in either means stop: (0.0, 0.0)."""
-    if not (math.isfinite(linear) and math.isfinite(angular)):
-        return 0.0, 0.0
-    return min(max(linear, -MAX_LINEAR), MAX_LINEAR), min(max(angular, -MAX_ANGULAR), MAX_ANGULAR)
