@@ -121,13 +121,14 @@ def _write_report(pipe: Pipeline, stats: dict, sessions: list[int], out: Path, p
     from evaluation import table_export
     from evaluation.stats import Stats
 
-    model = Stats.model_validate({**stats, "definitions": [protocol, *stats.get("definitions", [])]})
+    model = Stats.model_validate(stats)
     (out / "table.json").write_text(json.dumps({"sessions": sessions, "protocol": protocol, "stats": stats, "paper": {
         f"{w}/{a}": {"success_rate": r, "episode_time_mean": m, "episode_time_std": s} for (w, a), (r, m, s) in PAPER.items()}},
         indent=2))
     (out / "table.csv").write_text(table_export.to_csv(model))
-    (out / "table.html").write_text(table_export.to_html(model))
-    (out / "table.tex").write_text(table_export.to_latex(model))
+    label = protocol[:1].upper() + protocol[1:]
+    (out / "table.html").write_text(table_export.to_html(model, label))
+    (out / "table.tex").write_text(table_export.to_latex(model, label))
     _plot_success(stats, out / "success_rate.png")
     _plot_trajectories(pipe, sessions, out)
 

@@ -80,6 +80,7 @@ def test_csv_table_carries_the_raw_numbers():
     (row,) = list(csv.DictReader(io.StringIO(table_export.to_csv(result))))
     assert row["world"] == "stage2" and int(row["trials"]) == 3 and int(row["successes"]) == 2
     assert float(row["episode_time_mean"]) == pytest.approx(32.0)
+    assert float(row["episode_time_all_mean"]) == pytest.approx((30.0 + 34.0 + trial("collision").episode_time) / 3)
     assert float(row["success_ci95_low"]) == pytest.approx(wilson_closed_form(2, 3)[0])
     assert row["spl"] != "" and row["path_length_mean"] == "5.0"
 
@@ -87,9 +88,10 @@ def test_csv_table_carries_the_raw_numbers():
 def test_latex_table_is_booktabs_and_escapes_user_text():
     result = stats.compute([trial("success", world="lab_arena#1", algorithm="dqn&co"),
                             trial("success", world="lab_arena#1", algorithm="dqn&co", time=34.0)])
-    tex = table_export.to_latex(result)
-    assert all(rule in tex for rule in (r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}{llrrrrrrrr}"))
-    assert r"lab\_arena\#1 & DQN\&CO & 2 & 2 & 100.0 (34.2--100.0) & 32.0 $\pm$ 2.8" in tex
+    tex = table_export.to_latex(result, protocol="protocol: 4 trials per model & world")
+    assert all(rule in tex for rule in (r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}{llrrrrrrrrr}"))
+    assert r"lab\_arena\#1 & DQN\&CO & 2 & 2 & 100.0 (34.2--100.0) & 32.0 $\pm$ 2.8 & 32.0 $\pm$ 2.8" in tex
+    assert r"\caption{protocol: 4 trials per model \& world. Navigation trials" in tex
     assert "lab_arena#1" not in tex and "±" not in tex
 
 
