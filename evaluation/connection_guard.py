@@ -23,12 +23,12 @@ from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from evaluation.settings import Settings
 
-BACKLOG = 64
+BACKLOG = 128
 
 
 def default_max_connections() -> int:
     """Half of the open-file soft limit left after a burst of accepts (the other half for the database, Zenoh
-    and the dashboard's files), at most 2048: 384 under the common limit of 1024."""
+    and the dashboard's files), at most 2048: 256 under the common limit of 1024."""
     soft, _ = resource.getrlimit(resource.RLIMIT_NOFILE)
     soft = 8192 if soft == resource.RLIM_INFINITY else soft
     return max(16, min(2048, (soft - 4 * BACKLOG) // 2))

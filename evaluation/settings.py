@@ -63,7 +63,7 @@ class Settings(BaseSettings):
     keep_alive_timeout_s: int = Field(5, ge=1, description="an idle keep-alive connection is closed after this")
     max_header_bytes: int = Field(16 * 1024, ge=1024, description="larger request heads get 400")
     max_connections: int | None = Field(None, ge=2, description="open connections past this close the oldest idle "
-                                                                "one; None: from the open-file soft limit (384 of 1024)")
+                                                                "one; None: from the open-file soft limit (256 of 1024)")
 
     @field_validator("data_dir", "runs_dir")
     @classmethod
