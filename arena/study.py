@@ -22,9 +22,7 @@ import sys
 import time
 from pathlib import Path
 
-from domain.fisher_power import MARGIN, fisher_power, trials_needed
-
-PAPER_TRIALS = 4  # the paper's trials per pre-trained model and environment
+from domain.fisher_power import MARGIN, PAPER_TRIALS, plan
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -59,22 +57,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     plan.set_defaults(func=_plan)
 
 
-def plan_answer(p1: float, p2: float, alpha: float = 0.05, power: float = 0.8, limit: int = 500) -> dict:
-    """The plan as the JSON ``arena study plan --json`` prints and the dashboard shows."""
-    if limit < 1:
-        raise ValueError(f"--max-trials must be at least 1, got {limit}")
-    needed = trials_needed(p1, p2, alpha=alpha, power=power, limit=limit)
-    return {
-        "p1": p1, "p2": p2, "alpha": alpha, "power": power, "test": "two-sided Fisher exact test, computed exactly",
-        "trials_per_algorithm": needed.n, "power_at_trials": needed.power, "power_holds_up_to": needed.stays_to,
-        "paper_trials": PAPER_TRIALS, "paper_power": fisher_power(p1, p2, PAPER_TRIALS, alpha=alpha),
-    }
-
-
 def _plan(args: argparse.Namespace) -> int:
     """The trials per algorithm that a two-sided exact Fisher test needs to tell success rates P1 and P2 apart
     with the given power, and the power that the paper's 4 trials per algorithm and world had."""
-    answer = plan_answer(args.p1, args.p2, args.alpha, args.power, args.max_trials)
+    answer = plan(args.p1, args.p2, args.alpha, args.power, args.max_trials)
     if args.json:
         print(json.dumps(answer, indent=2))
         return 0

@@ -67,6 +67,7 @@ class TrialsNeeded:
 
 
 MARGIN = 20  # trials past the first n checked for the saw-tooth dropping back below the power
+PAPER_TRIALS = 4  # the paper's trials per pre-trained model and environment
 
 
 def trials_needed(p1: float, p2: float, alpha: float = 0.05, power: float = 0.8, limit: int = 500) -> TrialsNeeded:
@@ -89,6 +90,20 @@ def trials_needed(p1: float, p2: float, alpha: float = 0.05, power: float = 0.8,
         if first is not None and n == first + MARGIN:
             break
     return TrialsNeeded(first, first_power, None if first is None else min(limit, first + MARGIN))
+
+
+def plan(p1: float, p2: float, alpha: float = 0.05, power: float = 0.8, limit: int = 500) -> dict:
+    """The answer to "how many trials do I need" as ``arena study plan --json`` prints it and
+    ``/api/stats/plan`` returns it: the trials per algorithm, the power they give, how far past them the power
+    holds, and the power the paper's 4 trials per algorithm had."""
+    if limit < 1:
+        raise ValueError(f"the search limit must be at least 1 trial, got {limit}")
+    needed = trials_needed(p1, p2, alpha=alpha, power=power, limit=limit)
+    return {
+        "p1": p1, "p2": p2, "alpha": alpha, "power": power, "test": "two-sided Fisher exact test, computed exactly",
+        "trials_per_algorithm": needed.n, "power_at_trials": needed.power, "power_holds_up_to": needed.stays_to,
+        "paper_trials": PAPER_TRIALS, "paper_power": fisher_power(p1, p2, PAPER_TRIALS, alpha=alpha),
+    }
 
 
 def _check_sizes(n1: int, n2: int) -> None:

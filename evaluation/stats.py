@@ -17,6 +17,7 @@ Definitions (also returned with every result, so a reader of an export knows the
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import defaultdict
 from collections.abc import Iterable
@@ -25,6 +26,7 @@ from typing import Annotated
 from pydantic import BaseModel, Field
 from scipy.stats import fisher_exact
 
+from domain import fisher_power
 from domain.json_safe import finite
 from domain.stats import TableRow, TrialResult
 from evaluation.schemas import TrialOut
@@ -37,7 +39,8 @@ DEFINITIONS = [
     "spl: success weighted by path length (Anderson et al. 2018); shortest path = the trial's shortest_path "
     "if given, else the straight-line start-goal distance",
     "path_length_mean: over successful trials",
-    "fisher: two-sided Fisher's exact test on success/failure counts of DQN vs DDQN in the same world",
+    "fisher: two-sided Fisher's exact test on success/failure counts of DQN vs DDQN in the same world; power: its "
+    "exact power at these trial counts were the observed success rates the true ones",
 ]
 COMPARED = ("dqn", "ddqn")
 
@@ -70,6 +73,31 @@ class FisherComparison(BaseModel):
     b_failures: int
     odds_ratio: float | None  # None where it is infinite or undefined
     p_value: float
+    power: float | None = None  # of this test at these trial counts, were the observed rates the true ones
+
+
+class Plan(BaseModel):
+    """``/api/stats/plan``: what ``arena study plan --json`` prints (:func:`domain.fisher_power.plan`)."""
+
+    p1: float
+    p2: float
+    alpha: float
+    power: float
+    test: str
+    trials_per_algorithm: int | None  # None: equal rates, or not within the search limit
+    power_at_trials: float | None
+    power_holds_up_to: int | None
+    paper_trials: int
+    paper_power: float
+
+
+PLAN_LIMIT = 300  # trials per algorithm searched by /api/stats/plan
+
+
+@functools.lru_cache(maxsize=512)
+def plan(p1: float, p2: float, alpha: float, power: float) -> Plan:
+    """The trials an exact Fisher test needs to tell ``p1`` from ``p2`` (cached: the dashboard asks per world)."""
+    return Plan(**fisher_power.plan(p1, p2, alpha=alpha, power=power, limit=PLAN_LIMIT))
 
 
 class Stats(BaseModel):
@@ -97,8 +125,9 @@ def fisher(world: str, a: StatsRow, b: StatsRow) -> FisherComparison:
               "b_successes": b.successes, "b_failures": b.trials - b.successes}
     odds, p = fisher_exact([[counts["a_successes"], counts["a_failures"]], [counts["b_successes"], counts["b_failures"]]],
                            alternative="two-sided")
+    power = fisher_power.fisher_power(a.successes / a.trials, b.successes / b.trials, a.trials, b.trials)
     return FisherComparison(world=world, a=a.algorithm, b=b.algorithm, **counts,
-                            odds_ratio=finite(float(odds)), p_value=float(p))
+                            odds_ratio=finite(float(odds)), p_value=float(p), power=power)
 
 
 def compute(trials: Iterable[TrialOut]) -> Stats:

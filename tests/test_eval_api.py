@@ -141,6 +141,17 @@ def test_unknown_query_parameters_are_refused_not_ignored(tmp_path, store, clien
     assert c.post("/api/sessions?dry_run=1", json={}, headers=AUTH).status_code == 422
 
 
+def test_the_plan_answers_how_many_trials_as_the_cli_does(tmp_path, store, client):
+    c = client(store, tmp_path)
+    r = c.get("/api/stats/plan", params={"p1": 1.0, "p2": 0.5})
+    assert r.status_code == 200, r.text
+    answer = r.json()
+    assert answer["trials_per_algorithm"] == 12 and answer["paper_trials"] == 4
+    assert answer["paper_power"] == pytest.approx(1 / 16)  # 4/4 vs 0/4 is the only rejected outcome
+    for bad in ({"p1": 1.5, "p2": 0.5}, {"p1": 0.9}, {"p1": 0.9, "p2": 0.5, "power": 1.0}):
+        assert c.get("/api/stats/plan", params=bad).status_code == 422, bad
+
+
 def test_the_openapi_schema_documents_json_errors_and_no_null_query_values(tmp_path, store, client):
     spec = client(store, tmp_path).get("/openapi.json").json()
     csv_401 = spec["paths"]["/api/export/trials.csv"]["get"]["responses"]["401"]["content"]

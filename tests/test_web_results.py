@@ -9,9 +9,12 @@ import math
 import random
 
 import pytest
+from scipy.stats import fisher_exact
 from web_stack import SCREENSHOTS, needs_chromium, screenshot
 
 from agent.metrics import EpisodeRecord, MetricsLog
+from domain.fisher_power import fisher_power
+from domain.fisher_power import plan as fisher_power_plan
 from domain.stats import wilson_interval
 from evaluation.schemas import Pose, Sample, Slot
 from evaluation.store import Store
@@ -78,6 +81,13 @@ def test_results_show_table1_charts_and_trajectories_and_user_text_stays_text(tm
     low, high = wilson_interval(5, 8)
     assert cells[0] == f"{100 * 5 / 8:.1f} ({100 * low:.1f}–{100 * high:.1f})"
     assert cells[3:6] == ["3", "0", "8"] and cells[6 + 3:6 + 6] == ["0", "1", "8"]
+    # beside Table I: Fisher's p with its power at these counts, and the trials an exact test would need
+    p_value = fisher_exact([[5, 3], [7, 1]])[1]
+    assert cells[12] == f"{p_value:.3g} ({fisher_power(5 / 8, 7 / 8, 8):.2f})"
+    plan = fisher_power_plan(0.63, 0.88)  # the observed rates, rounded as the dashboard asks
+    expect(table.locator("td.plan")).to_have_text(str(plan["trials_per_algorithm"]))
+    expect(page.locator("#table1-plan-note")).to_contain_text(f"power {plan['paper_power']:.2f} to tell the rates "
+                                                               "observed in stage1 apart")
 
     bars = page.evaluate("() => document.getElementById('success-chart').data.map(t => "
                          "({name: t.name, y: t.y, plus: t.error_y.array, minus: t.error_y.arrayminus}))")

@@ -82,3 +82,15 @@ class ResultFilter(QueryModel):
 
 class EventQuery(Page):
     session_id: SessionFilter = None
+
+
+Rate = Annotated[float, Field(ge=0.0, le=1.0, description="a success rate in [0, 1]")]
+
+
+class PlanQuery(QueryModel):
+    """``/api/stats/plan``: two success rates, the level and the wanted power."""
+
+    p1: Rate
+    p2: Rate
+    alpha: Annotated[float, Field(gt=0.0, le=0.5, description="two-sided significance level")] = 0.05
+    power: Annotated[float, Field(gt=0.0, lt=1.0, description="the power wanted")] = 0.8

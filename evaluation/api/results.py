@@ -9,7 +9,7 @@ from fastapi.responses import HTMLResponse, PlainTextResponse
 
 from evaluation import stats, table_export
 from evaluation.api.deps import READ, StoreDep, errors
-from evaluation.api.query import EventQuery, ResultFilter
+from evaluation.api.query import EventQuery, PlanQuery, ResultFilter
 from evaluation.exports import Export, trials_csv
 from evaluation.schemas import EventOut
 from evaluation.store import Store, now
@@ -35,6 +35,13 @@ def _stats(store: Store, where: ResultFilter) -> stats.Stats:
 def get_stats(store: StoreDep, where: Filter) -> stats.Stats:
     """Per world x algorithm: Table I columns, Wilson interval, SPL, path length; Fisher DQN vs DDQN."""
     return _stats(store, where)
+
+
+@router.get("/stats/plan", dependencies=READ, responses=READ_ERRORS)
+def get_plan(query: Annotated[PlanQuery, Query()]) -> stats.Plan:
+    """How many trials per algorithm a two-sided exact Fisher test needs to tell success rates ``p1`` and ``p2``
+    apart with ``power`` (searched up to 300), and the power the paper's 4 trials had (as ``arena study plan``)."""
+    return stats.plan(query.p1, query.p2, query.alpha, query.power)
 
 
 @router.get("/stats/table.csv", response_class=CSVResponse, dependencies=READ, responses=READ_ERRORS)

@@ -60,7 +60,7 @@ export class ResultsView {
     const q = query({ session_id: sessionId });
     try {
       const [stats, trials] = await Promise.all([get(`/api/stats${q}`), get(`/api/trials${q}`)]);
-      renderTable1($("#table1-container"), stats);
+      renderTable1($("#table1-container"), stats, (p1, p2) => get(`/api/stats/plan${query({ p1, p2 })}`));
       renderSuccessChart($("#success-chart"), stats);
       this.renderExports(q);
       this.renderTrials(trials);

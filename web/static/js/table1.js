@@ -1,5 +1,7 @@
 // Table I: per world, each algorithm's success rate (Wilson 95 % interval), episode time mean ± std,
-// SPL, collisions and timeouts; DQN and DDQN side by side, then any other algorithm.
+// SPL, collisions and timeouts; DQN and DDQN side by side, then any other algorithm. Beside it, Fisher's
+// test DQN vs DDQN with its power at these counts, and the trials per algorithm an exact test would need
+// to tell the observed rates apart (/api/stats/plan, as `arena study plan`).
 
 import { el, num, replaceChildren } from "./dom.js";
 
@@ -7,7 +9,9 @@ const PREFERRED = ["dqn", "ddqn"];
 const COLUMNS = ["Success % (95 % CI)", "Time (s)", "SPL", "Coll.", "T/O", "n"];
 const CAPTION = "Success rate with Wilson 95 % interval; episode time over successful trials, mean ± sample std; "
   + "SPL: success weighted by path length; Coll.: collisions; T/O: timeouts; n: trials counted "
-  + "(aborted and interrupted trials excluded).";
+  + "(aborted and interrupted trials excluded). Fisher p (power): DQN vs DDQN, two-sided, with the test's "
+  + "exact power at these trial counts were the observed rates true; trials for 80 % power: per algorithm, "
+  + "for the observed rates rounded to 0.01 (arena study plan).";
 
 export function algorithmOrder(rows) {
   const names = [...new Set(rows.map((r) => r.algorithm))];
@@ -26,7 +30,35 @@ function cells(row) {
     .map((text) => el("td", { text }));
 }
 
-export function renderTable1(container, stats) {
+function fisherCell(c) {
+  if (!c) return "–";
+  return `${c.p_value.toPrecision(3)}${c.power === null ? "" : ` (${c.power.toFixed(2)})`}`;
+}
+
+/** Fill each world's "trials for 80 % power" cell from ``fetchPlan(p1, p2)``; the paper's note from the first. */
+async function fillPlans(container, stats, fetchPlan) {
+  let paperNote = null;
+  let noteWorld = null;
+  for (const c of stats.comparisons) {
+    const cell = container.querySelector(`tr[data-world="${CSS.escape(c.world)}"] td.plan`);
+    const rate = (s, f) => Math.round(100 * s / (s + f)) / 100;
+    try {
+      const plan = await fetchPlan(rate(c.a_successes, c.a_failures), rate(c.b_successes, c.b_failures));
+      if (cell) cell.textContent = plan.trials_per_algorithm === null ? (plan.p1 === plan.p2 ? "equal rates" : "> 300")
+        : String(plan.trials_per_algorithm);
+      if (!paperNote) [paperNote, noteWorld] = [plan, c.world];
+    } catch (err) {
+      if (cell) cell.textContent = "?";
+    }
+  }
+  const note = container.querySelector("#table1-plan-note");
+  if (note && paperNote) {
+    note.textContent = `The paper's ${paperNote.paper_trials} trials per algorithm and world would have had `
+      + `power ${paperNote.paper_power.toFixed(2)} to tell the rates observed in ${noteWorld} apart.`;
+  }
+}
+
+export function renderTable1(container, stats, fetchPlan = null) {
   if (!stats.rows.length) {
     replaceChildren(container, el("p", { class: "empty", text: "No finished trials in this scope yet." }));
     return;
@@ -39,12 +71,15 @@ export function renderTable1(container, stats) {
     el("tr", {}, el("th", { rowspan: 2, scope: "col", text: "World" }),
       algorithms.map((a) => el("th", { colspan: COLUMNS.length, scope: "colgroup", class: "group",
         text: a.toUpperCase() })),
-      el("th", { rowspan: 2, scope: "col", text: "Fisher p (DQN vs DDQN)" })),
+      el("th", { rowspan: 2, scope: "col", text: "Fisher p (power), DQN vs DDQN" }),
+      el("th", { rowspan: 2, scope: "col", text: "Trials for 80 % power" })),
     el("tr", {}, algorithms.map(() => COLUMNS.map((c) => el("th", { scope: "col", text: c })))));
   const body = el("tbody", {}, worlds.map((w) => el("tr", { dataset: { world: w } },
     el("th", { scope: "row", text: w }),
     algorithms.map((a) => cells(byKey.get(`${w}\u0000${a}`))),
-    el("td", { text: fisher.has(w) ? fisher.get(w).p_value.toPrecision(3) : "–" }))));
+    el("td", { class: "fisher", text: fisherCell(fisher.get(w)) }),
+    el("td", { class: "plan", text: fisher.has(w) ? "…" : "–" }))));
   replaceChildren(container, el("div", { class: "table-scroll" }, el("table", { id: "table1", class: "table1" },
-    el("caption", { text: CAPTION }), head, body)));
+    el("caption", { text: CAPTION }), head, body)), el("p", { id: "table1-plan-note", class: "note" }));
+  if (fetchPlan && stats.comparisons.length) fillPlans(container, stats, fetchPlan);
 }
