@@ -37,7 +37,7 @@ class BusListener(Protocol):
     def on_command(self, ns: str, twist: tuple[float, float], raw: bytes) -> None: ...  # (linear.x, angular.z)
     def on_agent_status(self, ns: str, status: dict[str, Any]) -> None: ...
     def on_tracker_status(self, ns: str, status: dict[str, Any]) -> None: ...
-    def on_agent_alive(self, ns: str, alive: bool) -> None: ...
+    def on_agent_alive(self, ns: str, alive: bool, announced: bool = True) -> None: ...
     def on_sim_event(self, ns: str, event: dict[str, Any]) -> None: ...
 
 
@@ -135,20 +135,21 @@ class RobotBus:
 
         return subscribe(self.session, key, _payload, on_payload)
 
-    def _agent_alive(self, sample: zenoh.Sample) -> None:
+    def _agent_alive(self, sample: zenoh.Sample, announced: bool = True) -> None:
         key = str(sample.key_expr)
         ns = own_namespace(key, "agent/alive")
         if ns is None or not self.admits(ns):
             return
         try:
-            self.listener.on_agent_alive(ns, sample.kind == zenoh.SampleKind.PUT)
+            self.listener.on_agent_alive(ns, sample.kind == zenoh.SampleKind.PUT, announced)
         except Exception:  # never into Zenoh's thread
             log.exception("liveliness callback for %s failed", key)
 
     def query_alive(self, ns: str, timeout: float | None = None) -> None:
         """Ask for the agent's liveliness token of ``ns``, which is followed only now (its announcement, if
-        any, was dropped or forgotten); a live one is reported as ``on_agent_alive(ns, True)``. With
-        ``timeout``, return once the answers are in (at most that many seconds)."""
+        any, was dropped or forgotten); a live one is reported as ``on_agent_alive(ns, True, announced=False)``
+        (it did not just join: it was there all along). With ``timeout``, return once the answers are in (at
+        most that many seconds)."""
         if timeout is None:
             self.session.liveliness().get(keys.agent_alive(ns), handler=self._alive_reply)
             return
@@ -157,7 +158,7 @@ class RobotBus:
 
     def _alive_reply(self, reply: zenoh.Reply) -> None:
         if reply.ok is not None:
-            self._agent_alive(reply.ok)
+            self._agent_alive(reply.ok, announced=False)
 
     # --- outgoing -------------------------------------------------------------------------------------
 

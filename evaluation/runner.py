@@ -163,7 +163,9 @@ class Runner:
             if robot.tracker_state == "lost" and robot.watch is not None and self.config.pose_source == "tracker":
                 self._interrupt(robot, TRACKING_LOST, f"the tracker lost robot '{robot.name}'")
 
-    def on_agent_alive(self, ns: str, alive: bool) -> None:
+    def on_agent_alive(self, ns: str, alive: bool, announced: bool = True) -> None:
+        """``announced``: the token came or went just now (or is the liveliness history at start-up); False:
+        it was found by asking, on a robot followed only now, which no trial of this service has driven."""
         with self._cond:
             robot = self._robot(ns, ask_alive=False)
             robot.agent_alive = alive
@@ -171,7 +173,7 @@ class Runner:
             if not alive and robot.watch is not None:
                 self._interrupt(robot, AGENT_GONE, f"the agent of '{robot.name}' went away (liveliness token "
                                 f"{keys.agent_alive(ns)} disappeared)")
-            elif alive and robot.watch is None and not robot.starting:
+            elif alive and announced and robot.watch is None and not robot.starting:
                 # (Re)joined, e.g. after a router restart: a stop sent while its link was down never arrived,
                 # and it would drive on to the goal of a trial that has ended.
                 self.bus.send_stop(ns)
