@@ -75,7 +75,7 @@ class Pipeline:
         """The evaluation service in simulation mode, following ``pose`` (tracker or odom) during trials;
         ``extra``: more ``arena serve`` options (e.g. ``--worlds-dir D``)."""
         self._start("serve", "serve", "--port", str(self.port), "--data-dir", str(self.data_dir), "--sim",
-                    "--pose", pose, *extra, ready="arena serve:")
+                    "--pose", pose, "--robot", self.namespace, *extra, ready="arena serve:")
         self.api.wait_up()
         self.api.token = (self.data_dir / "token").read_text().strip()
 

@@ -24,12 +24,13 @@ from typing import Annotated, NamedTuple
 from pydantic import Field
 
 from domain.config import FrozenConfig
+from domain.robot import MAX_LINEAR
 
 Positive = Annotated[float, Field(gt=0)]
 
 
 class TrustRules(FrozenConfig):
-    max_speed: Positive = 0.22  # m/s: the Burger's firmware limit
+    max_speed: Positive = MAX_LINEAR  # m/s: the Burger's firmware limit
     jump_margin: Positive = 0.05  # m: tracker noise and latency on top of max_speed x stamp time
     max_clock_rate: Positive = 20.0  # stamp seconds per wall-clock second at most (simulation --speed)
     clock_slack: Positive = 1.0  # s of stamp time a pose may run ahead of that

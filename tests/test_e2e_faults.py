@@ -102,9 +102,9 @@ def test_agent_killed_the_robot_stops_by_its_own_timeout_and_the_trial_is_marked
     seen = len(robot.lines)
     killed = time.monotonic()
     pipe.group.kill(pipe.live.pop("agent"))
-    pipe.group.wait_for_line(robot, "no command for 0.5 s: stopping", timeout=3)
+    wait_until(lambda: any("no command for 0.5 s: stopping" in line for line in robot.lines[seen:]), 3,
+               "the robot to stop itself", period=0.02)
     assert time.monotonic() - killed < 1.5
-    assert any("stopping" in line for line in robot.lines[seen:])
     assert _outcome(pipe, trial["id"])["outcome"] == "interrupted"
 
 

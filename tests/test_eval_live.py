@@ -112,7 +112,7 @@ def test_stream_thins_bursts_and_filters_robots(service):
 
 def test_a_trial_is_followed_live_from_start_to_success(service):
     client, runner, store = service
-    robot = ScriptedRobot("tb3_1", "drive", velocity=1.0)
+    robot = ScriptedRobot("tb3_1", "drive", velocity=0.2)  # a Burger's pace: faster poses are refused as forged
     try:
         spec = SessionCreate(name="live", world="stage1", algorithm="ddqn", robot_namespace="tb3_1")
         session = store.create_session(spec, Plan(goals=[Point(x=1.2, y=0.0)], trials_per_goal=1))

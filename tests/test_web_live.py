@@ -29,7 +29,7 @@ def drawn(pg) -> dict:
 def test_live_map_follows_the_driven_robot_and_shows_it_lost_when_it_goes(zenoh_ports, tmp_path, stack, page):
     robot = stack.robot()
     lan = lan_address()
-    service = stack.service(tmp_path / "data", "--sim", "--pose", "odom", host=lan or "127.0.0.1")
+    service = stack.service(tmp_path / "data", "--sim", "--pose", "odom", "--robot", NS, host=lan or "127.0.0.1")
     session = open_session()
     latest = {}
     lock = threading.Lock()

@@ -15,10 +15,16 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, dependencies=WRITE, responses=errors(401, 422))
-def create_session(spec: SessionCreate, store: StoreDep, settings: SettingsDep) -> SessionOut:
-    """A new evaluation session; its plan defaults to the world's evaluation goals x 4 trials each."""
+def create_session(spec: SessionCreate, store: StoreDep, settings: SettingsDep,
+                   runner: OptionalRunnerDep) -> SessionOut:
+    """A new evaluation session; its plan defaults to the world's evaluation goals x 4 trials each. A runner
+    that follows robots starts following the session's robot at once."""
     plan = resolve_plan(spec, settings.worlds_dir)
-    return store.create_session(spec, plan)
+    session = store.create_session(spec, plan)
+    track = getattr(runner, "track", None)
+    if track is not None:
+        track(session.robot_namespace)
+    return session
 
 
 @router.get("", dependencies=READ, responses=errors(401, 422))
