@@ -27,7 +27,7 @@ def fill_session_form(pg, name: str, goals=GOALS) -> None:
 def test_a_session_started_from_the_page_runs_and_its_trials_reach_the_results(zenoh_ports, tmp_path, stack, page):
     stack.robot("--speed", "2")
     stack.agent()
-    service = stack.service(tmp_path / "data", "--sim", "--pose", "odom", "--trial-timeout", "20")
+    service = stack.service(tmp_path / "data", "--sim", "--pose", "odom", "--trial-timeout", "20", "--robot", NS)
     page.goto(service.url)
     expect(page.locator(f'#robot-list li[data-ns="{NS}"]')).to_contain_text("agent up", timeout=20_000)
 
