@@ -133,7 +133,8 @@ def _title(row: dict, what: str) -> str:
     parts = [row["conditions"]] if row.get("conditions") else []
     if row.get("jitter"):
         parts.append(f"start jitter +-{row['jitter'][0]:g} m, +-{row['jitter'][1]:g} deg")
-    return (f"{row.get('algorithm', '?').upper()} {what} ({row['trials']} trials, epsilon {row.get('epsilon', 0)}"
+    per_goal = f" ({row['trials_per_goal']} per goal)" if row.get("trials_per_goal") else ""
+    return (f"{row.get('algorithm', '?').upper()} {what} ({row['trials']} trials{per_goal}, epsilon {row.get('epsilon', 0)}"
             f"{''.join(f'; {p}' for p in parts)})")
 
 

@@ -165,12 +165,17 @@ def format_header(label: str = "", width: int = 18, spl: bool = False) -> str:
     return f"{label:{width}s} {_HEAD}" + (f" {'SPL':>5s}" if spl else "")
 
 
+TIME_NOTE = ("time: mean +- sample std over successful trials; time, all: over every counted trial "
+             "(collisions and timeouts included)")
+
+
 def format_table(rows: Sequence[tuple[str, TableRow]], title: str = "", label: str = "") -> str:
-    """``title`` (if any), the column heads and one line per ``(label, row)``; the SPL column only where
-    some row has an SPL."""
+    """``title`` (if any), the column heads, one line per ``(label, row)`` and the episode-time definitions;
+    the SPL column only where some row has an SPL."""
     width = max([18, *(len(name) for name, _ in rows)])
     with_spl = any(r.spl is not None for _, r in rows)
     lines = [title] if title else []
     lines.append(format_header(label, width, with_spl))
     lines += [format_row(name, r, width, with_spl) for name, r in rows]
+    lines.append(TIME_NOTE)
     return "\n".join(lines)

@@ -83,7 +83,8 @@ def test_text_rendering():
     assert "12.00 " in single and "+-" not in single  # one success: no std
     table = format_table([("a", row), ("b", TableRow())], title="T")
     lines = table.splitlines()
-    assert lines[0] == "T" and "success" in lines[1] and "SPL" not in lines[1] and len(lines) == 4
+    assert lines[0] == "T" and "success" in lines[1] and "SPL" not in lines[1] and len(lines) == 5
+    assert lines[-1].startswith("time: mean +- sample std over successful trials; time, all: over every")
     assert lines[3].split()[1:3] == ["0/0", "-"]
     with_spl = TableRow.from_trials([TrialResult("success", 12.0, 2.0, 1.0)])
     assert "SPL" in format_table([("a", with_spl)]).splitlines()[0]
