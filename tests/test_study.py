@@ -15,6 +15,7 @@ from agent.metrics import read_metrics
 from agent.run_files import CHECKPOINT, METRICS
 from agent.train import train
 from agent.value_log import read_values
+from bench.study import summary
 from study import analysis
 from study.executors import RayExecutor
 from study.jobs import DONE
@@ -54,6 +55,9 @@ def test_study_trains_evaluates_reports_and_resumes(tmp_path):
         assert m.trials == len(mine) and m.successes == (mine.outcome == "success").sum()
         assert m.episode_time_all_mean == pytest.approx(mine.episode_time.mean())
     assert "\\toprule" in (out / "tables" / "models.tex").read_text()
+    # the benchmark summary reads the same tables and judges the time target on the measured wall time
+    text = summary(out)
+    assert "| stage1 |" in text and "Target <= 90 min wall: meets (measured wall time)" in text
     # a rerun skips everything; another study in the same folder is refused
     again = _study(out)
     assert again.returncode == 0 and "0 jobs run, 8 already done" in again.stdout
