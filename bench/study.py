@@ -97,8 +97,11 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("folder", type=Path, help="a finished study folder, e.g. studies/fast5")
     p.add_argument("--write", action="store_true", help="record the section in BENCHMARKS.md")
+    p.add_argument("--note", help="what the figures cannot know, e.g. what else ran on the machine meanwhile")
     args = p.parse_args()
     body = "## DQN vs DDQN over seeds (`arena study`, `python bench/study.py`)\n\n" + summary(args.folder)
+    if args.note:
+        body += f"\n\nNote: {args.note}"
     print(body)
     if args.write:
         write_section("study", body)
