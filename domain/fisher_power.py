@@ -48,12 +48,10 @@ def rejection_region(n1: int, n2: int, alpha: float = 0.05) -> np.ndarray:
 def fisher_power(p1: float, p2: float, n1: int, n2: int | None = None, alpha: float = 0.05) -> float:
     """The probability that a two-sided Fisher test at level ``alpha`` rejects "equal success rates" when the
     true rates are ``p1`` and ``p2`` with ``n1`` and ``n2`` (default ``n1``) trials."""
-    from scipy.stats import binom
-
     n2 = n1 if n2 is None else n2
     _check_rates(p1, p2)
     reject = rejection_region(n1, n2, alpha)
-    outcome = np.outer(binom.pmf(np.arange(n1 + 1), n1, p1), binom.pmf(np.arange(n2 + 1), n2, p2))
+    outcome = np.outer(_binomial(n1, p1), _binomial(n2, p2))
     return float(min(1.0, outcome[reject].sum()))
 
 
@@ -104,6 +102,14 @@ def plan(p1: float, p2: float, alpha: float = 0.05, power: float = 0.8, limit: i
         "trials_per_algorithm": needed.n, "power_at_trials": needed.power, "power_holds_up_to": needed.stays_to,
         "paper_trials": PAPER_TRIALS, "paper_power": fisher_power(p1, p2, PAPER_TRIALS, alpha=alpha),
     }
+
+
+def _binomial(n: int, p: float) -> np.ndarray:
+    """P(k successes of n) for k = 0..n, in log space (scipy's binom.pmf overflows for p near 1e-308)."""
+    from scipy.special import gammaln, xlog1py, xlogy
+
+    k = np.arange(n + 1)
+    return np.exp(gammaln(n + 1) - gammaln(k + 1) - gammaln(n - k + 1) + xlogy(k, p) + xlog1py(n - k, -p))
 
 
 def _check_sizes(n1: int, n2: int) -> None:

@@ -38,6 +38,12 @@ def test_the_papers_four_trials_and_the_trials_a_fifty_point_gap_needs():
     assert all(fisher_power(1.0, 0.5, n) >= 0.8 for n in range(12, needed.stays_to + 1))
 
 
+def test_extreme_rates_neither_overflow_nor_lose_mass():
+    # schemathesis found p2 = 1.1e-308 overflowing scipy's binomial; the exact power must still be a probability
+    assert 0.0 <= fisher_power(0.0, 1.1125369292536007e-308, 4) <= 1.0
+    assert fisher_power(1.0, 0.0, 4) == pytest.approx(1.0)  # 4/4 vs 0/4 always, and Fisher rejects it
+
+
 def test_the_test_keeps_its_level_and_equal_rates_need_no_plan():
     for p in (0.3, 0.5, 0.9):
         assert fisher_power(p, p, 25) <= 0.05  # Fisher's test is conservative
