@@ -8,11 +8,11 @@ TD loss of the updates made while it ran; empty before learning starts), ``env_s
 
 from __future__ import annotations
 
-import csv
-import math
 from collections import deque
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 from pathlib import Path
+
+from agent.csv_log import CsvLog, read_rows
 
 
 @dataclass(frozen=True)
@@ -30,55 +30,26 @@ class EpisodeRecord:
 COLUMNS = ["episode", "return", "outcome", "steps", "epsilon", "loss", "env_steps", "wall_s"]
 
 
-def _fmt(value: object) -> str:
-    if isinstance(value, float):
-        return "" if math.isnan(value) else f"{value:.6g}"
-    return str(value)
-
-
-class MetricsLog:
+class MetricsLog(CsvLog):
     """Appends episodes to ``path``; opening with ``keep=n`` drops rows beyond the first ``n`` (on resume the
     checkpoint is the truth, and episodes finished after it will be played again)."""
 
     def __init__(self, path: Path, keep: int = 0) -> None:
-        self.path = Path(path)
-        rows = read_metrics(self.path)[:keep] if keep and self.path.exists() else []
+        rows = read_metrics(path)[:keep] if keep and Path(path).exists() else []
         if keep and len(rows) < keep:
-            raise ValueError(f"{self.path}: has {len(rows)} episodes, the checkpoint expects {keep}")
-        self._file = open(self.path, "w", newline="", buffering=1)
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(COLUMNS)
-        for row in rows:
-            self._writer.writerow([_fmt(v) for v in astuple(row)])
-        self._file.flush()
+            raise ValueError(f"{path}: has {len(rows)} episodes, the checkpoint expects {keep}")
+        super().__init__(path, COLUMNS, rows)
 
-    def write(self, record: EpisodeRecord) -> None:
-        self._writer.writerow([_fmt(v) for v in astuple(record)])
 
-    def flush(self) -> None:
-        self._file.flush()
-
-    def close(self) -> None:
-        self._file.close()
+def _parse(row: dict[str, str]) -> EpisodeRecord:
+    return EpisodeRecord(int(row["episode"]), float(row["return"]), row["outcome"], int(row["steps"]),
+                         float(row["epsilon"]), float(row["loss"] or "nan"), int(row["env_steps"]),
+                         float(row["wall_s"]))
 
 
 def read_metrics(path: Path) -> list[EpisodeRecord]:
     """Episodes of a run's CSV; raises ValueError naming the file on a malformed one."""
-    path = Path(path)
-    out = []
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        if reader.fieldnames != COLUMNS:
-            raise ValueError(f"{path}: not a training metrics file (columns {reader.fieldnames})")
-        for line, row in enumerate(reader, start=2):
-            try:
-                values = [row[c] for c in COLUMNS]
-                out.append(EpisodeRecord(int(values[0]), float(values[1]), values[2], int(values[3]),
-                                         float(values[4]), float(values[5] or "nan"), int(values[6]),
-                                         float(values[7])))
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"{path}:{line}: malformed metrics row ({exc})") from None
-    return out
+    return read_rows(path, COLUMNS, _parse, "a training metrics file")
 
 
 class RollingSuccess:

@@ -17,6 +17,7 @@ import torch
 from torch import nn
 
 from agent.networks import NetworkSpec, build_q_network
+from domain.atomic_file import replace_atomically
 from domain.scan import OBS_RANGE_MAX, OBSERVED_BEAMS, REDUCTIONS, SCAN_BEAMS
 from domain.task import OBS_SIZE
 
@@ -92,10 +93,7 @@ def save_model(path: Path, network: nn.Module, metadata: dict) -> None:
     """Write weights as float32 with ``metadata``; atomic, so a crash never leaves half a file."""
     weights = {k: v.detach().to(torch.float32).cpu().clone() for k, v in network.state_dict().items()}
     payload = {"metadata": {"format": FORMAT, "format_version": FORMAT_VERSION, **metadata}, "weights": weights}
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(payload, tmp)
-    tmp.replace(path)
+    replace_atomically(Path(path), lambda tmp: torch.save(payload, tmp))
 
 
 def load_model(name_or_path: str | Path) -> QModel:

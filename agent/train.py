@@ -31,6 +31,7 @@ from agent.replay import ReplayBuffer
 from agent.run_files import CHECKPOINT, CONFIG, METRICS, MODEL, REPLAY, SNAPSHOTS, VALUES
 from agent.value_log import ValueRecord, ValuesLog, episode_values
 from domain import __version__
+from domain.atomic_file import replace_atomically
 from domain.config import error_line
 from domain.task import Outcome, TaskConfig, task_config
 from domain.world import load_world
@@ -79,12 +80,8 @@ class Trainer:
         state = {"learner": self.learner.state_dict(), "progress": vars(self.progress),
                  "rng": json.dumps(self.rng.bit_generator.state), "torch_rng": torch.get_rng_state(),
                  "success": self.success.history()}
-        tmp = self.out / (REPLAY + ".tmp")
-        self.replay.save(tmp)
-        tmp.replace(self.out / REPLAY)
-        tmp = self.out / (CHECKPOINT + ".tmp")
-        torch.save(state, tmp)
-        tmp.replace(self.out / CHECKPOINT)
+        replace_atomically(self.out / REPLAY, self.replay.save)
+        replace_atomically(self.out / CHECKPOINT, lambda tmp: torch.save(state, tmp))
         save_model(self.out / MODEL, self.learner.online, self.model_metadata())
 
     def load_checkpoint(self) -> None:

@@ -16,12 +16,13 @@ value), and a timeout cuts the return short where Q bootstraps past it.
 
 from __future__ import annotations
 
-import csv
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.signal import lfilter
+
+from agent.csv_log import CsvLog, read_rows
 
 COLUMNS = ["episode", "env_steps", "outcome", "q_max_mean", "return_mean"]
 
@@ -46,41 +47,20 @@ def episode_values(q_max: list[float], rewards: list[float], gamma: float) -> tu
     return float(np.mean(q_max)), float(np.mean(discounted_returns(np.array(rewards), gamma)))
 
 
-class ValuesLog:
+class ValuesLog(CsvLog):
     """Appends to ``path``; ``keep=n`` keeps only rows of the first ``n`` episodes (on resume the checkpoint
     is the truth, as for ``episodes.csv``)."""
 
     def __init__(self, path: Path, keep: int = 0) -> None:
-        self.path = Path(path)
-        rows = [r for r in read_values(self.path) if r.episode < keep] if keep and self.path.exists() else []
-        self._file = open(self.path, "w", newline="", buffering=1)
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(COLUMNS)
-        for row in rows:
-            self.write(row)
+        rows = [r for r in read_values(path) if r.episode < keep] if keep and Path(path).exists() else []
+        super().__init__(path, COLUMNS, rows)
 
-    def write(self, record: ValueRecord) -> None:
-        self._writer.writerow([f"{v:.6g}" if isinstance(v, float) else v for v in astuple(record)])
 
-    def flush(self) -> None:
-        self._file.flush()
-
-    def close(self) -> None:
-        self._file.close()
+def _parse(row: dict[str, str]) -> ValueRecord:
+    return ValueRecord(int(row["episode"]), int(row["env_steps"]), row["outcome"], float(row["q_max_mean"] or "nan"),
+                       float(row["return_mean"] or "nan"))
 
 
 def read_values(path: Path) -> list[ValueRecord]:
     """The rows of a run's ``values.csv``; raises ValueError naming the file on a malformed one."""
-    path = Path(path)
-    out = []
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        if reader.fieldnames != COLUMNS:
-            raise ValueError(f"{path}: not a value log (columns {reader.fieldnames})")
-        for line, row in enumerate(reader, start=2):
-            try:
-                out.append(ValueRecord(int(row["episode"]), int(row["env_steps"]), row["outcome"],
-                                       float(row["q_max_mean"]), float(row["return_mean"])))
-            except (TypeError, ValueError) as exc:
-                raise ValueError(f"{path}:{line}: malformed value row ({exc})") from None
-    return out
+    return read_rows(path, COLUMNS, _parse, "a value log")

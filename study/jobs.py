@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+from domain.atomic_file import write_json_atomically
 
 DONE = "done.json"  # in a training's run folder, once it finished
 EVALUATION = "evaluation.json"
@@ -54,12 +55,6 @@ class EvalJob:
         return self.out.exists()
 
 
-def _write_atomically(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    tmp.replace(path)
-
-
 def run_training(job: TrainJob) -> dict:
     """Train (or resume) one model; returns its ``done.json``."""
     from agent.config import TrainConfig
@@ -77,7 +72,7 @@ def run_training(job: TrainJob) -> dict:
             "env_steps": progress.env_steps, "wall_s": round(progress.wall_s, 1),
             "this_process_wall_s": round(time.monotonic() - started, 1),
             "this_process_cpu_s": round(time.process_time() - cpu, 1)}
-    _write_atomically(job.out / DONE, done)
+    write_json_atomically(job.out / DONE, done)
     return done
 
 
@@ -115,5 +110,5 @@ def run_evaluation(job: EvalJob) -> dict:
               "trials_per_goal": job.trials_per_goal, "eval_seed": job.eval_seed,
               "cpu_s": round(time.process_time() - cpu, 2), "row": row.to_dict(), "trials": trials}
     job.out.parent.mkdir(parents=True, exist_ok=True)
-    _write_atomically(job.out, result)
+    write_json_atomically(job.out, result)
     return result
