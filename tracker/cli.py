@@ -43,7 +43,9 @@ def _add_calibrate_camera(sub) -> None:
     p = sub.add_parser("calibrate-camera", help="camera intrinsics from ChArUco board images or video",
                        description="Detect a ChArUco board in every image (or every N-th video frame) and write "
                                    "the camera model as a ROS camera_info YAML with its reprojection RMS.")
-    p.add_argument("source", help="board images: a folder, a glob such as 'calib/*.png', a video file, or a camera")
+    p.add_argument("source", help="board images: a folder, a glob such as 'calib/*.png', a video file, a rosbag2 "
+                                  "recording or MCAP file, or a camera")
+    p.add_argument("--topic", metavar="TOPIC", help="image topic of a recording (default: its only image topic)")
     p.add_argument("-o", "--out", required=True, help="camera_info YAML to write")
     p.add_argument("--squares", type=_squares, default=(7, 5), metavar="CxR", help="squares across x down (default 7x5)")
     p.add_argument("--square-size", type=_positive, default=0.04, metavar="M", help="square side, metres (default 0.04)")
@@ -63,7 +65,9 @@ def _add_calibrate_arena(sub) -> None:
                        description="Detect the world file's floor reference markers in an image (or the first "
                                    "frames of a source), undistort them with the camera model and write the "
                                    "homography from undistorted pixels to floor metres, with its residual.")
-    p.add_argument("source", help="an image, an image folder or glob, a video, a camera, a stream URL or 'zenoh[:camera]'")
+    p.add_argument("source", help="an image, an image folder or glob, a video, a rosbag2 recording or MCAP file, a "
+                                  "camera, a stream URL or 'zenoh[:camera]'")
+    p.add_argument("--topic", metavar="TOPIC", help="image topic of a recording (default: its only image topic)")
     p.add_argument("--camera", required=True, metavar="YAML", help="camera_info YAML of this camera")
     p.add_argument("--world", required=True, help="shipped world name (e.g. stage2) or world YAML path")
     p.add_argument("-o", "--out", required=True, help="floor calibration YAML to write")
@@ -94,7 +98,7 @@ def _calibrate_camera(args: argparse.Namespace) -> int:
 
     spec = CharucoBoardSpec(squares=args.squares, square_size=args.square_size, marker_size=args.marker_size,
                             dictionary=args.dictionary)
-    with open_source(args.source) as source:
+    with open_source(args.source, topic=args.topic) as source:
         if source.live:
             raise ValueError(f"{args.source}: record the board views first (images or a video), then calibrate")
         result = calibrate_camera(_frames(source, args.every, args.max_frames), spec, min_views=args.min_views,
@@ -117,7 +121,8 @@ def _calibrate_arena(args: argparse.Namespace) -> int:
 
     camera = CameraInfo.load(args.camera)
     world = load_world(args.world)
-    with open_source(args.source, size=(camera.width, camera.height), zenoh_options=zenoh_options(args)) as source:
+    with open_source(args.source, size=(camera.width, camera.height), zenoh_options=zenoh_options(args),
+                     topic=args.topic) as source:
         frames = _first_frames(source, args.frames)
         _print_faults(source)
     result = calibrate_floor(frames, world, camera, max_residual_mm=args.max_residual_mm)

@@ -8,6 +8,9 @@
 ``run.mp4``                 a video file (every frame, in order)
 ``frames/``, ``'f/*.png'``  a folder or glob of images (natural order: 2 before 10), or one image
 ``zenoh``, ``zenoh:cam1``   the simulator's (or a bridged camera's) ``[NS/]camera/image_raw/compressed``
+``bag/``, ``run.mcap``      a rosbag2 recording (directory with metadata.yaml; MCAP or SQLite storage), or
+``run.db3``, ``trial.mcap`` one storage file, arena's trial exports included: one image topic
+                            (``topic``; default: the only one), see :mod:`tracker.source_rosbag`
 =========================== ==================================================================
 
 Live sources (camera, stream, Zenoh) hand out the newest frame only: a grab thread (or the Zenoh callback)
@@ -16,7 +19,7 @@ never works on stale buffered frames. Recordings hand out every frame in order, 
 deterministic.
 
 Capture time ``Frame.t``: the file's presentation timestamp for videos (frame index / fps where it has none),
-index / fps for images, the message stamp for Zenoh, the wall clock when the frame was grabbed for cameras
+index / fps for images, the message's header stamp for Zenoh and recordings, the wall clock when the frame was grabbed for cameras
 and streams.
 
 Bad input never stops a live source: corrupt frames, frames of the wrong size (``size``, e.g. the
@@ -66,7 +69,7 @@ class Frame:
 
 @dataclass(frozen=True)
 class SourceStatus:
-    kind: str  # camera | stream | video | images | zenoh
+    kind: str  # camera | stream | video | images | zenoh | rosbag
     spec: str
     live: bool
     connected: bool  # camera/stream open; Zenoh: a frame arrived in the last 2 s; recordings: not exhausted
@@ -194,31 +197,41 @@ def image_paths(spec: str) -> list[str] | None:
 
 
 def open_source(spec: str, *, size: tuple[int, int] | None = None, fps: float | None = None,
-                zenoh_options=None, session=None) -> FrameSource:
+                zenoh_options=None, session=None, topic: str | None = None) -> FrameSource:
     """Open the source ``spec`` names (see the module docstring); raises SourceError when it can't.
 
     ``size`` (width, height): frames of any other size are faults (cameras are asked for this size).
     ``fps``: the rate of an image sequence (default 30), a video without one, or asked of a camera.
     ``zenoh_options`` / ``session``: how a ``zenoh`` source joins the network (a given session stays open).
+    ``topic``: the image topic of a recording (default: its only image topic); refused for other sources.
     """
-    from tracker import source_files, source_live
+    from tracker import source_files, source_live, source_rosbag
 
     text = str(spec).strip()
     if not text:
         raise SourceError("empty source: give a camera index, a device, a file, a folder, a URL or 'zenoh'")
+    if topic is not None and not source_rosbag.is_recording(Path(text).expanduser()):
+        raise SourceError(f"{text}: a topic ({topic}) only applies to a rosbag2 recording or an MCAP file")
     if text == "zenoh" or text.startswith("zenoh:"):
         return source_live.ZenohSource(text, text.partition(":")[2], size=size, options=zenoh_options, session=session)
     if text.lower().startswith(STREAM_SCHEMES):
         return source_live.CaptureSource(text, text, kind="stream", size=size, fps=fps)
     if text.isdigit() or text.startswith("/dev/video"):
         return source_live.CaptureSource(text, int(text) if text.isdigit() else text, kind="camera", size=size, fps=fps)
+    path = Path(text).expanduser()
+    if source_rosbag.is_recording(path):
+        return source_rosbag.RosbagSource(text, topic, size=size, fps=fps)
     images = image_paths(text)
     if images is not None:
+        stray = source_rosbag.storage_without_metadata(path)
+        if not images and stray:
+            raise SourceError(f"{text}: holds {', '.join(stray)} but no metadata.yaml: give the storage file itself "
+                              f"({path / stray[0]}), or run `ros2 bag reindex {text}`")
         if not images:
             raise SourceError(f"{text}: no images ({', '.join(sorted(IMAGE_SUFFIXES))}) found there")
         return source_files.ImageSequence(text, images, size=size, fps=fps)
-    path = Path(text).expanduser()
     if not path.exists():
         raise SourceError(f"{text}: no such file or directory (expected a camera index, /dev/videoN, a video, "
-                          f"an image folder or glob, a stream URL, or 'zenoh[:camera]')")
+                          f"an image folder or glob, a rosbag2 recording or MCAP file, a stream URL, or "
+                          f"'zenoh[:camera]')")
     return source_files.VideoFile(text, size=size, fps=fps)

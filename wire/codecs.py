@@ -226,3 +226,26 @@ def decode_compressed_image(payload: bytes) -> tuple[bytes, float, str]:
     """(image bytes, capture time, format)."""
     msg = decode(payload, COMPRESSED_IMAGE)
     return bytes(msg.data), seconds(msg.header.stamp), msg.format
+
+
+# --- sensor_msgs/Image (raw camera frames in recordings) --------------------------------------------
+
+IMAGE = "sensor_msgs/msg/Image"
+
+
+@dataclass(frozen=True, eq=False)
+class RawImage:
+    height: int
+    width: int
+    encoding: str  # rgb8, bgr8, mono8, bayer_rggb8, 16UC1, ... (sensor_msgs/image_encodings.hpp)
+    is_bigendian: bool
+    step: int  # bytes per row, padding included
+    data: np.ndarray  # uint8, step * height bytes (or more)
+    t: float
+
+
+def decode_image(payload: bytes) -> RawImage:
+    """The fields of a raw Image; turning its bytes into pixels is the reader's business (the encoding)."""
+    msg = decode(payload, IMAGE)
+    return RawImage(int(msg.height), int(msg.width), str(msg.encoding), bool(msg.is_bigendian), int(msg.step),
+                    np.asarray(msg.data, dtype=np.uint8), seconds(msg.header.stamp))
