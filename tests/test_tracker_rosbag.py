@@ -173,10 +173,14 @@ def test_sqlite_recording_of_raw_images_stamps_frames_with_the_header_stamp(scen
     assert track(root, str(tmp_path / "bag" / "bag.db3"), tmp_path / "p.csv", "--truth-topic", "tb3_1=odom") == 0
     printed = capsys.readouterr().out
     assert f"/tb3_1/odom (nav_msgs/msg/Odometry, {len(odom_t)} poses): {FRAMES} of {FRAMES} frames scored" in printed
+    # Epoch stamps as float64 seconds come in 0.24 us steps, so the filter sees frame intervals a few tenths of a
+    # microsecond off the folder's exact 1/50 s, and its predicted corners seed the edge refinement a hair
+    # differently: measured up to 2e-6 m and 3e-5 rad (0.002 deg) apart.
     rows, folder = read_poses(tmp_path / "p.csv"), read_poses(folder_run[0])
     for (frame, pose), (_, want) in zip(rows, folder, strict=True):
         assert pose.t == pytest.approx(stamps[frame], abs=1e-6)
-        assert (pose.x, pose.y, pose.yaw) == pytest.approx((want.x, want.y, want.yaw), abs=2e-6)
+        assert (pose.x, pose.y) == pytest.approx((want.x, want.y), abs=5e-6)
+        assert pose.yaw == pytest.approx(want.yaw, abs=1e-4)
     mean_mm = float(printed.split("position error: mean ")[1].split(" mm")[0])
     folder_mean = float(folder_run[1].split("position error: mean ")[1].split(" mm")[0])
     assert mean_mm == pytest.approx(folder_mean, abs=0.2) and "detection rate: 100.00 %" in printed

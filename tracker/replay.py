@@ -64,7 +64,7 @@ def add_track_command(subparsers) -> argparse.ArgumentParser:
 
     p = subparsers.add_parser(
         "track", help="track robots in a recording (video, image folder, rosbag2 or MCAP) and write their poses",
-        description="Offline replay of the overhead tracker: one CSV row per frame and robot; with --truth or "
+        description="Offline replay of the overhead tracker: one CSV row per frame and robot; with --truth or\n"
                     "--truth-topic an accuracy report, with --annotate a video with the detections drawn on.",
         epilog=SOURCE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--source", required=True, metavar="SOURCE",

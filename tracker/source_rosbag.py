@@ -20,6 +20,7 @@ on another machine, on that machine's clock), so it is used only for a message w
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -30,7 +31,8 @@ from wire.codecs import COMPRESSED_IMAGE, IMAGE, DecodeError, decode_compressed_
 IMAGE_TYPES = (COMPRESSED_IMAGE, IMAGE)
 STORAGE_SUFFIXES = (".mcap", ".db3")
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-DEFAULT_FPS = 30.0
+DEFAULT_FPS = 30.0  # frame rate when a topic has one message (the rate is only the annotated video's)
+RATE_SAMPLE = 16  # messages read ahead to measure a topic's frame rate
 REPAIR = ("an MCAP a crash left unclosed is repaired by `mcap recover FILE -o fixed.mcap`, a rosbag2 "
           "directory without metadata.yaml by `ros2 bag reindex DIR`")
 
@@ -134,10 +136,6 @@ class Recording:
                 out[topic] = "undecodable"
         return out
 
-    def span_s(self) -> float:
-        """Seconds between the recording's first and last message (log time)."""
-        return max(0.0, (self._reader.end_time - self._reader.start_time) * 1e-9)
-
     def close(self) -> None:
         self._reader.close()
 
@@ -171,11 +169,14 @@ class RosbagSource(FrameSource):
             self.frame_count = self._recording.count(self.topic)
             if self.frame_count == 0:
                 raise SourceError(f"{spec}: topic {self.topic} holds no messages")
-            span = self._recording.span_s()
-            self.fps = float(fps or ((self.frame_count - 1) / span if self.frame_count > 1 and span > 0 else DEFAULT_FPS))
-            self._messages = self._recording.messages(self.topic, IMAGE_TYPES)
             self._index = 0
             self._done = False
+            messages = self._guarded(self._recording.messages(self.topic, IMAGE_TYPES))
+            ahead = list(itertools.islice(messages, RATE_SAMPLE))  # the topic's own rate, from its log times
+            span = (ahead[-1][1] - ahead[0][1]) * 1e-9 if ahead else 0.0
+            rate = (len(ahead) - 1) / span if span > 0 else DEFAULT_FPS
+            self.fps = float(fps or rate)
+            self._messages = itertools.chain(ahead, messages)
             self._pending = self._next_frame(first=True)
         except BaseException:
             self._recording.close()
@@ -197,12 +198,7 @@ class RosbagSource(FrameSource):
 
     def _next_frame(self, first: bool = False) -> Frame | None:
         while not self._done:
-            try:
-                item = next(self._messages, None)
-            except Exception as exc:  # noqa: BLE001 - damage past the index: keep what was read
-                self.health.fault(TRUNCATED, f"{self.spec}: {self.topic} ends in damage after {self._index} of "
-                                             f"{self.frame_count} frames ({type(exc).__name__}: {exc})")
-                item = None
+            item = next(self._messages, None)
             if item is None:
                 self._done = True
                 break
@@ -225,6 +221,17 @@ class RosbagSource(FrameSource):
             if self.accept(image, where):
                 return Frame(image, stamp if stamp > 0 else log_ns * 1e-9, index)
         return None
+
+    def _guarded(self, messages: Iterator) -> Iterator:
+        """``messages`` until the recording ends, or ends in damage (counted; what was read is kept)."""
+        read = 0
+        try:
+            for item in messages:
+                read += 1
+                yield item
+        except Exception as exc:  # noqa: BLE001 - rosbags raises assorted errors on a damaged file
+            self.health.fault(TRUNCATED, f"{self.spec}: {self.topic} ends in damage after {read} of "
+                                         f"{self.frame_count} messages ({type(exc).__name__}: {exc})")
 
     @staticmethod
     def _decode(msgtype: str, payload: bytes):
