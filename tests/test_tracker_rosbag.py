@@ -269,7 +269,7 @@ def test_bad_recordings_are_one_line_errors_naming_what_they_hold(scene, tmp_pat
     (mcap,) = (tmp_path / "bag").glob("*.mcap")
     data = mcap.read_bytes()
     (tmp_path / "cut.mcap").write_bytes(data[:len(data) // 2])
-    with pytest.raises(SourceError, match=r"cut.mcap: cannot read the recording .*truncated or damaged\? .*mcap recover"):
+    with pytest.raises(SourceError, match=r"cut.mcap: cannot read the recording .*\(truncated or damaged\?\), .*mcap recover"):
         open_source(str(tmp_path / "cut.mcap"))
     (tmp_path / "bag" / "metadata.yaml").unlink()
     with pytest.raises(SourceError, match=r"holds bag.mcap but no metadata.yaml: .*ros2 bag reindex"):

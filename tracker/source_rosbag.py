@@ -70,8 +70,8 @@ class Recording:
             self._reader = Reader(path)
             self._reader.open()
         except Exception as exc:  # rosbags raises ReaderError, but also asserts and struct errors on damage
-            raise SourceError(f"{spec}: cannot read the recording ({type(exc).__name__}: {exc}); truncated or "
-                              f"damaged? {REPAIR}") from None
+            raise SourceError(f"{spec}: cannot read the recording ({type(exc).__name__}: {exc}); if a crash cut "
+                              f"it short (truncated or damaged?), {REPAIR}") from None
         self.connections = list(self._reader.connections)
 
     def types(self) -> dict[str, str]:
@@ -119,6 +119,8 @@ class Recording:
     def messages(self, topic: str, types: tuple[str, ...]) -> Iterator[tuple[str, int, bytes]]:
         """(message type, log time ns, CDR payload) of ``topic``'s messages of ``types``, in recorded order."""
         connections = [c for c in self.connections if c.topic == topic and c.msgtype in types]
+        if not connections:  # rosbags reads every topic when given none
+            return
         for connection, log_ns, data in self._reader.messages(connections):
             yield connection.msgtype, log_ns, data
 
