@@ -144,6 +144,11 @@ def test_rosbag2_mcap_gives_exactly_the_image_folder_poses(scene, folder_run, tm
     assert f"truth tb3_1: /tb3_1/ground_truth (geometry_msgs/msg/PoseStamped, {FRAMES} poses): {FRAMES} of " \
            f"{FRAMES} frames scored" in printed
     assert printed.endswith(report) and "wrong-id poses: 0" in report, "the truth topic scores as truth.csv does"
+    # and in memory, to the last bit (a fixed floor, so only the frames and their times differ, if anything)
+    config = TrackerConfig(**camera_scenes.tracker_fields(camera_scenes.renderer(1280, 720)))
+    with open_source(str(tmp_path / "bag"), topic=TOPIC) as bag, open_source(str(root / "frames"), fps=FPS) as folder:
+        from_bag, from_folder = replay(bag, TrackerPipeline(config)), replay(folder, TrackerPipeline(config))
+    assert len(from_bag) == FRAMES and from_bag == from_folder
     # the bare .mcap inside the rosbag2 directory, no --topic (its only image topic): the same again
     (mcap,) = (tmp_path / "bag").glob("*.mcap")
     assert track(root, str(mcap), tmp_path / "bare.csv") == 0

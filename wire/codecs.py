@@ -66,7 +66,9 @@ def stamp(t: float):
 
 
 def seconds(ts) -> float:
-    return ts.sec + ts.nanosec * 1e-9
+    """A builtin_interfaces/Time in seconds (nanosec / 1e9 is correctly rounded; * 1e-9 would round twice, so a
+    stamp of 0.06 s would come back 1 ulp off the 0.06 that index / fps gives)."""
+    return ts.sec + ts.nanosec / 1e9
 
 
 def header(t: float, frame_id: str):
