@@ -31,7 +31,7 @@ from tracker.replay import replay
 from tracker.sources import MALFORMED, SourceError, open_source
 
 FPS = 50  # 20 ms a frame: a whole number of nanoseconds, so stamps i/FPS are exact in the messages
-FRAMES = 20
+FRAMES = 60  # 1.2 s: stamps past a whole second too
 T0 = 1_765_000_000  # an epoch second, as a real recording's stamps are
 TOPIC = "/camera/image_raw/compressed"
 TS = get_typestore(Stores.ROS2_HUMBLE)
@@ -178,15 +178,18 @@ def test_sqlite_recording_of_raw_images_stamps_frames_with_the_header_stamp(scen
     assert [f.t for f in got] == pytest.approx(stamps, abs=1e-6)  # the header stamp, not the log time
     assert source.fps == pytest.approx(FPS, rel=0.1)
     # Against the folder's poses: its times are index / 50 exactly, the recording's epoch seconds in float64
-    # steps of 0.24 us, so the filter sees intervals a few tenths of a microsecond apart and its predicted corners
-    # seed the edge refinement a hair differently: measured 1.1e-4 rad (0.006 deg), far below the tracker's noise.
+    # steps of 0.24 us, so the filter sees intervals up to a few tenths of a microsecond apart, its predicted
+    # corners seed the edge refinement a hair differently, and the difference wanders: over 60 frames 0.017 mm
+    # and 0.03 deg, well below the tracker's own noise (bench/recordings.py: 0.12 mm, 0.09 deg over 300).
     config = TrackerConfig(**camera_scenes.tracker_fields(camera_scenes.renderer(1280, 720)))
     with open_source(str(root / "frames"), fps=FPS) as source:
         from_folder = replay(source, TrackerPipeline(config))
-    for (i, pose), (j, want) in zip(replay(got, TrackerPipeline(config)), from_folder, strict=True):
-        assert i == j and pose.state == want.state == "tracking" and pose.t == got[i].t
-        assert (pose.x, pose.y) == pytest.approx((want.x, want.y), abs=2e-5)
-        assert pose.yaw == pytest.approx(want.yaw, abs=3e-4)
+    from_bag = replay(got, TrackerPipeline(config))
+    assert [(i, p.state, p.t) for i, p in from_bag] == [(i, "tracking", f.t) for i, f in enumerate(got)]
+    assert [(i, p.state) for i, p in from_folder] == [(i, "tracking") for i in range(FRAMES)]
+    dxy = max(math.hypot(p.x - q.x, p.y - q.y) for (_, p), (_, q) in zip(from_bag, from_folder))
+    dyaw = max(abs(math.remainder(p.yaw - q.yaw, math.tau)) for (_, p), (_, q) in zip(from_bag, from_folder))
+    assert dxy < 4e-5 and dyaw < 1.2e-3, (dxy, dyaw)  # measured 1.7e-5 m and 5.5e-4 rad
 
     assert track(root, str(tmp_path / "bag" / "bag.db3"), tmp_path / "p.csv", "--truth-topic", "tb3_1=odom") == 0
     printed = capsys.readouterr().out

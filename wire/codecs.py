@@ -66,9 +66,10 @@ def stamp(t: float):
 
 
 def seconds(ts) -> float:
-    """A builtin_interfaces/Time in seconds (nanosec / 1e9 is correctly rounded; * 1e-9 would round twice, so a
-    stamp of 0.06 s would come back 1 ulp off the 0.06 that index / fps gives)."""
-    return ts.sec + ts.nanosec / 1e9
+    """A builtin_interfaces/Time in seconds, correctly rounded (the integer nanoseconds divided exactly: sec +
+    nanosec * 1e-9 rounds up to three times, so a stamp of 1.38 s came back 1 ulp off the 69 / 50 a frame
+    index / fps gives)."""
+    return (int(ts.sec) * 1_000_000_000 + int(ts.nanosec)) / 1_000_000_000
 
 
 def header(t: float, frame_id: str):
