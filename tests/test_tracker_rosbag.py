@@ -8,6 +8,7 @@ evaluation service's export of a stored trial holding camera frames.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 from datetime import UTC, datetime
@@ -116,8 +117,6 @@ def folder_run(scene, tmp_path_factory):
     """`arena track` on the image folder: the poses CSV and the printed accuracy report."""
     root, _, _ = scene
     out = tmp_path_factory.mktemp("folder") / "poses.csv"
-    import contextlib
-
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         assert track(root, str(root / "frames"), out, "--fps", str(FPS), "--truth", str(root / "truth.csv")) == 0
