@@ -80,7 +80,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Subscribes scan, pose and goal_pose; publishes one cmd_vel per scan. Holds "
                                     "(zero Twist) on stale scan or pose (> 0.5 s), no goal, goal reached, "
                                     "tracker lost, and on exit.")
-    r.add_argument("--model", required=True, help="model file, run directory or shipped name (e.g. ddqn_stage2)")
+    r.add_argument("--model", required=True, action="append",
+                   help="model file, run directory or shipped name (e.g. ddqn_stage2); repeat it to hold several "
+                        "(e.g. --model dqn_general --model ddqn_general): the first drives until the evaluation "
+                        "service selects another by this name for a trial of a session of several models")
     r.add_argument("--namespace", default="", help="robot namespace, e.g. tb3_1 (default: none)")
     r.add_argument("--pose", choices=["tracker", "odom"], default="tracker",
                    help="pose source: the overhead tracker's tracked_pose, or odom (simulation) (default tracker)")

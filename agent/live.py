@@ -135,6 +135,15 @@ class LivePolicy:
         log.info("stop requested: holding until the next goal")
         return True
 
+    def use(self, model: QModel) -> None:
+        """Drive with ``model`` from now on (checked against the same task rules). The goal is dropped, as
+        a stop drops it, so no goal is ever driven by two models: the next goal starts with this one."""
+        check_model(model, self.task)
+        with self._lock:
+            self.model, self.reduction = model, reduction_of(model)
+            self.goal, self.goal_reached = None, False
+        log.info("now driving with %s", model.source or "the given model")
+
     def on_tracker_status(self, status: dict) -> None:
         state = status.get("state") if isinstance(status, dict) else None
         if state in ("lost", "tracking"):
@@ -148,7 +157,7 @@ class LivePolicy:
     def decide(self) -> Decision:
         now = self.clock()
         with self._lock:
-            scan, pose, goal = self.scan, self.pose, self.goal
+            scan, pose, goal, model, reduction = self.scan, self.pose, self.goal, self.model, self.reduction
             if goal is None:
                 return self._hold("no goal")
             if self.use_tracker and self.tracker_lost:
@@ -161,7 +170,7 @@ class LivePolicy:
             if self.goal_reached or distance < self.task.goal_radius:
                 self.goal_reached = True
                 return self._hold("goal reached", distance)
-        obs = state_vector(scan[1], pose[1], goal, self.reduction)
+        obs = state_vector(scan[1], pose[1], goal, reduction)
         with torch.inference_mode():
-            action = int(self.model.network(torch.from_numpy(obs)).argmax(dim=1)[0])
+            action = int(model.network(torch.from_numpy(obs)).argmax(dim=1)[0])
         return Decision(self.task.linear_speed, self.task.actions[action], "driving", "", action, distance)

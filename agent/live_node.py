@@ -6,6 +6,10 @@ Burger's limits (:func:`domain.robot.clamp_twist`) whatever the model's actions 
 (10 Hz) re-decides when scans stop coming, so the robot is told to stop within about ``max_age`` + 0.1 s of
 its last fresh input. It holds a liveliness token (``arena/NS/agent/alive``) and publishes a JSON status on
 ``arena/NS/agent/status`` at least twice a second. On SIGINT/SIGTERM it sends a zero Twist and closes.
+
+It may hold several models (``--model A --model B``): the first drives until the evaluation service picks
+another through the ``arena/NS/agent/select`` queryable (before each trial of a session of several models);
+the status names the one in use (``model_name``, ``model_hash``) and all it holds (``models``).
 """
 
 from __future__ import annotations
@@ -19,8 +23,10 @@ import time
 import zenoh
 
 from agent.live import Decision, LivePolicy
+from agent.model_file import QModel
 from domain.robot import clamp_twist
 from wire import codecs, keys
+from wire.codecs import DecodeError
 from wire.subscriber import MALFORMED, decode_json, subscribe
 
 log = logging.getLogger(__name__)
@@ -30,9 +36,18 @@ STATUS_PERIOD = 0.5    # s
 
 
 class AgentNode:
-    def __init__(self, session, policy: LivePolicy, namespace: str = "", pose_source: str = "tracker") -> None:
+    """``models``: every model it holds by name (its ``--model`` argument), the policy's own among them
+    (default: that one alone, named by its file)."""
+
+    def __init__(self, session, policy: LivePolicy, namespace: str = "", pose_source: str = "tracker",
+                 models: dict[str, QModel] | None = None) -> None:
         if pose_source not in ("tracker", "odom"):
             raise ValueError(f"--pose must be 'tracker' or 'odom', got {pose_source!r}")
+        self.models = models or {policy.model.source: policy.model}
+        active = [name for name, m in self.models.items() if m is policy.model]
+        if not active:
+            raise ValueError("the policy's model must be one of the models the agent holds")
+        self.active = active[0]
         self.session, self.policy = session, policy
         self.ns, self.pose_source = keys.check_namespace(namespace), pose_source
         self._lock = threading.Lock()
@@ -59,11 +74,35 @@ class AgentNode:
         else:
             self._subs.append(subscribe(session, keys.odom(self.ns), codecs.decode_odom,
                                         lambda _k, o: policy.on_pose(o.x, o.y, o.yaw)))
+        self._select = session.declare_queryable(keys.agent_select(self.ns), self._on_select)
         self._alive = session.liveliness().declare_token(keys.agent_alive(self.ns))
 
     def _on_control(self, _key: str, command) -> None:
         if self.policy.on_control(command):
             self._act(time.monotonic())  # the zero Twist goes out now, not at the next scan
+
+    def _on_select(self, query) -> None:
+        """Switch to the named model (and hold until the next goal); the reply says which model drives now."""
+        try:
+            request = decode_json(query.payload.to_bytes() if query.payload is not None else b"")
+            name = request.get("model") if isinstance(request, dict) else None
+            model = self.models.get(name) if isinstance(name, str) else None
+            if model is None:
+                reply = {"ok": False, "error": f"this agent holds no model {name!r}", "models": list(self.models)}
+            else:
+                with self._lock:
+                    self.policy.use(model)
+                    self.active = name
+                self._act(time.monotonic(), announce=True)  # hold at once and say which model is in use
+                reply = {"ok": True, "model": name, "hash": model.hash, "algorithm": model.algorithm,
+                         "source": model.source}
+        except (DecodeError, ValueError) as exc:  # unreadable request, or a model the task refuses
+            reply = {"ok": False, "error": str(exc), "models": list(self.models)}
+        if reply["ok"]:
+            log.info("model %s selected", reply["model"])
+        else:
+            log.warning("model selection refused: %s", reply["error"])
+        query.reply(keys.agent_select(self.ns), json.dumps(reply))
 
     def _on_tracker_liveliness(self, sample) -> None:
         """The tracker's token went away (process died, link lost): hold now, not when the pose is stale."""
@@ -76,7 +115,7 @@ class AgentNode:
         self.policy.on_scan(scan)
         self._act(received)
 
-    def _act(self, since: float) -> None:
+    def _act(self, since: float, announce: bool = False) -> None:
         with self._lock:  # scan callbacks and the watchdog never interleave their commands
             decision = self.policy.decide()
             self._cmd.put(codecs.encode_twist(*clamp_twist(decision.linear, decision.angular)))
@@ -84,7 +123,7 @@ class AgentNode:
             changed = decision.state != self.last.state or decision.reason != self.last.reason
             self.last, self.last_decided = decision, time.monotonic()
             self.commands += 1
-            if changed or time.monotonic() - self.last_status >= STATUS_PERIOD:
+            if announce or changed or time.monotonic() - self.last_status >= STATUS_PERIOD:
                 self._publish_status()
 
     def tick(self) -> None:
@@ -103,6 +142,7 @@ class AgentNode:
                   "cmd": {"linear": d.linear, "angular": d.angular}, "distance_to_goal": d.distance,
                   "latency_ms": None if self.latency_ms is None else round(self.latency_ms, 3),
                   "pose_source": self.pose_source, "model": p.model.source, "algorithm": p.model.algorithm,
+                  "model_name": self.active, "model_hash": p.model.hash, "models": list(self.models),
                   "commands": self.commands, "rejected_goals": p.rejected_goals, "goal_refusal": p.goal_refusal,
                   "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(),
                   "t": time.time()}
@@ -113,6 +153,7 @@ class AgentNode:
         """Last words: a zero Twist and a final status; then the subscriptions and the token go."""
         for sub in self._subs:
             sub.undeclare()
+        self._select.undeclare()
         with self._lock:
             self._cmd.put(codecs.encode_twist(0.0, 0.0))
             self.last = Decision(0.0, 0.0, "holding", "stopped")
@@ -121,7 +162,7 @@ class AgentNode:
 
 
 def run_agent(args: argparse.Namespace) -> int:
-    from agent.model_file import load_model
+    from agent.model_file import check_model, load_model
     from agent.networks import configure_torch_for_cpu
     from domain.task import task_config
     from wire.lifecycle import Shutdown
@@ -131,19 +172,35 @@ def run_agent(args: argparse.Namespace) -> int:
     if not args.max_age > 0:
         raise ValueError(f"--max-age must be > 0, got {args.max_age}")
     configure_torch_for_cpu(1)
-    model = load_model(args.model)
+    names = [args.model] if isinstance(args.model, str) else list(args.model)
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"--model {', '.join(twice)} given twice")
+    models = {name: load_model(name) for name in names}
+    model = models[names[0]]
+    rules = {name: m.metadata.get("task", "paper") for name, m in models.items()}
+    if len(set(rules.values())) > 1:
+        raise ValueError("the models follow different task rules (" + ", ".join(f"{n}: {r}" for n, r in rules.items())
+                         + "); one agent drives them all under one")
     bounds = {}
     if getattr(args, "world", None):
         from domain.world import load_world
 
         bounds = {"goal_bounds": load_world(args.world).bounds}
-    policy = LivePolicy(model, task_config(model.metadata.get("task", "paper")), max_age=args.max_age,
-                        use_tracker=args.pose == "tracker", **bounds)
+    task = task_config(rules[names[0]])
+    for other in models.values():
+        check_model(other, task)
+    policy = LivePolicy(model, task, max_age=args.max_age, use_tracker=args.pose == "tracker", **bounds)
     shutdown = Shutdown()
     session = open_session(zenoh_options(args))
-    node = AgentNode(session, policy, args.namespace, args.pose)
-    print(f"ready: {model.algorithm.upper()} model {model.source} driving '{node.ns or '/'}' "
-          f"(pose from {args.pose})", flush=True)
+    node = AgentNode(session, policy, args.namespace, args.pose, models)
+    if len(models) == 1:
+        print(f"ready: {model.algorithm.upper()} model {model.source} driving '{node.ns or '/'}' "
+              f"(pose from {args.pose})", flush=True)
+    else:
+        held = ", ".join(f"{n} ({m.algorithm.upper()})" for n, m in models.items())
+        print(f"ready: models {held} driving '{node.ns or '/'}' (pose from {args.pose}); {names[0]} until the "
+              f"service selects another on {keys.agent_select(node.ns)}", flush=True)
     try:
         while not shutdown.wait(WATCHDOG_PERIOD):
             node.tick()

@@ -9,6 +9,7 @@ is about to drive; a different world is allowed (evaluating transfer is legitima
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +39,7 @@ class QModel:
     network: nn.Module
     metadata: dict
     source: str = ""
+    hash: str = ""  # "sha256:<hex>" of the file it was loaded from ("" for one built in memory)
 
     @property
     def spec(self) -> NetworkSpec:
@@ -102,6 +104,7 @@ def load_model(name_or_path: str | Path) -> QModel:
     """Load and self-check a model file (its weights must fit its own recorded network shape)."""
     path = resolve_model_path(name_or_path)
     try:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # pickle, zip and torch errors alike
         raise ModelError(f"{path}: not a readable model file ({type(exc).__name__}: {exc})") from None
@@ -119,7 +122,7 @@ def load_model(name_or_path: str | Path) -> QModel:
     network.eval()
     for p in network.parameters():
         p.requires_grad_(False)
-    return QModel(network, meta, str(path))
+    return QModel(network, meta, str(path), f"sha256:{digest}")
 
 
 def check_model(model: QModel, task, world_name: str | None = None) -> None:

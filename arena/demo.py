@@ -3,7 +3,8 @@ its camera in stage 2, the tracker on those frames, the shipped general DDQN mod
 arenas, never in stage 2) driving from the tracker's pose, and the evaluation service with the dashboard;
 one unattended session of the paper's protocol, its Table-I row printed, then the dashboard keeps serving
 until Ctrl-C. With ``--secure`` the parts join a local router with a password per role and access control
-instead of the open loopback mesh."""
+instead of the open loopback mesh. With ``--models dqn_general ddqn_general`` the one session compares
+both, counterbalanced, the agent holding both."""
 
 from __future__ import annotations
 
@@ -36,7 +37,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algo", choices=["dqn", "ddqn"], default="ddqn", help="algorithm of the shipped model (default ddqn)")
     p.add_argument("--model", help="model to drive with (default: the shipped ALGO_general; e.g. ddqn_stage2 for "
                                    "the model trained in stage 2)")
-    p.add_argument("--trials", type=int, default=4, help="trials per evaluation goal (default 4, as in the paper)")
+    p.add_argument("--models", nargs="+", metavar="MODEL",
+                   help="several models in one counterbalanced session instead (e.g. --models dqn_general "
+                        "ddqn_general): the agent holds them all and the service picks each trial's model")
+    p.add_argument("--order", choices=["abba", "random"], default="abba",
+                   help="with --models: ABBA blocks across goals, or a seeded random order (default abba)")
+    p.add_argument("--trials", type=int, default=4, help="trials per evaluation goal (default 4, as in the paper); "
+                                                         "with --models, per goal and model")
     p.add_argument("--exit", action="store_true", help="stop when the session is done instead of serving until Ctrl-C")
     add_pipeline_args(p)
     p.set_defaults(func=run_demo)
@@ -59,6 +66,14 @@ def stats_table(rows: list[dict], title: str) -> str:
     return format_table([(f"{r['world']} {r['algorithm'].upper()}", TableRow.from_dict(r)) for r in rows], title=title)
 
 
+def model_refs(names: list[str]) -> list:
+    """The session's models: each labelled with the algorithm its file records (loaded here once, on the CPU)."""
+    from agent.model_file import load_model
+    from evaluation.schemas import ModelRef
+
+    return [ModelRef(model_id=name, algorithm=load_model(name).algorithm) for name in names]
+
+
 def start_secure_router(pipe: Pipeline, every_part: list[str]) -> None:
     """``arena router --secure`` as the pipeline's first part (so stopped last), the one every part joins."""
     child = pipe.group.start("router", arena_argv("router", *every_part))
@@ -71,23 +86,29 @@ def run_demo(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise ValueError("--trials must be at least 1")
+    if args.models and args.model:
+        raise ValueError("give --model for one model or --models for several, not both")
     shutdown = Shutdown()
-    model = args.model or f"{args.algo}_general"
+    model = args.models or args.model or f"{args.algo}_general"
+    refs = model_refs(args.models) if args.models else ()
+    label = "+".join(r.algorithm for r in refs) if refs else args.algo
     every_part, service_only = zenoh_flags(args)
     with Pipeline(args.data_dir, port=args.port, speed=args.speed, zenoh=every_part, echo=not args.quiet) as pipe:
         if args.secure:
             start_secure_router(pipe, every_part)
             print(f"==> secure Zenoh network: a part joins it only with {' '.join(every_part)} (passwords there, 0600)",
                   flush=True)
-        print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({model})", flush=True)
+        held = ", ".join(model) if refs else model
+        print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({held})", flush=True)
         pipe.start_service(extra=service_only)
         pipe.start_scene(args.world, ideal=args.ideal)
         pipe.start_agent(model)
         url = f"http://127.0.0.1:{args.port}/"
         print(f"==> dashboard: {url}  (token in {args.data_dir / 'token'})", flush=True)
-        session = pipe.run_session(name=f"demo {args.algo} {Path(args.world).stem}", world=args.world,
-                                   algorithm=args.algo, model=model, trials_per_goal=args.trials,
-                                   progress=lambda d, n: print(f"==> trials done: {d}/{n}", flush=True), stop=shutdown)
+        session = pipe.run_session(name=f"demo {label} {Path(args.world).stem}", world=args.world,
+                                   algorithm=args.algo, model=held, trials_per_goal=args.trials,
+                                   progress=lambda d, n: print(f"==> trials done: {d}/{n}", flush=True), stop=shutdown,
+                                   models=refs, order=args.order)
         stats = pipe.stats(session.id)
         print("\n" + stats_table(stats["rows"], "Table I (this session):"), flush=True)
         print(f"\nTrials, trajectories and downloads: {url}  (session {session.id})")

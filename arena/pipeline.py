@@ -15,7 +15,7 @@ from pathlib import Path
 
 from arena.processes import Child, ProcessGroup, arena_argv
 from evaluation.client import ApiError, EvaluationClient
-from evaluation.schemas import SessionCreate, SessionOut
+from evaluation.schemas import ModelRef, SessionCreate, SessionOut
 
 
 @dataclass(frozen=True)
@@ -115,25 +115,30 @@ class Pipeline:
         self._start("tracker", "tracker", "run", "--source", "zenoh", "--world", world, "--camera", str(camera),
                     *whitelist, ready="ready")
 
-    def start_agent(self, model: str, pose: str = "tracker", namespace: str | None = None) -> Child:
-        """The live agent of ``namespace`` (default: the pipeline's robot); its part is ``agent`` for the
-        pipeline's robot and ``agent NS`` for another."""
+    def start_agent(self, model: str | Sequence[str], pose: str = "tracker", namespace: str | None = None) -> Child:
+        """The live agent of ``namespace`` (default: the pipeline's robot), holding ``model`` (or several);
+        its part is ``agent`` for the pipeline's robot and ``agent NS`` for another."""
         ns = self.namespace if namespace is None else namespace
         name = "agent" if ns == self.namespace else f"agent {ns}"
         self.stop(name)
         world = ["--world", self.world] if self.world else []
-        return self._start(name, "agent", "run", "--model", model, "--namespace", ns, "--pose", pose, *world,
-                           ready="ready")
+        models = [model] if isinstance(model, str) else list(model)
+        return self._start(name, "agent", "run", *(f for m in models for f in ("--model", m)), "--namespace", ns,
+                           "--pose", pose, *world, ready="ready")
 
     def run_session(self, *, name: str, world: str, algorithm: str, model: str, trials_per_goal: int,
-                    progress=None, timeout_per_trial: float = 150.0, stop=None) -> SessionOut:
-        """Create a session of the paper's protocol, run it unattended, return the finished session.
+                    progress=None, timeout_per_trial: float = 150.0, stop=None,
+                    models: Sequence[ModelRef] = (), order: str = "abba") -> SessionOut:
+        """Create a session of the paper's protocol, run it unattended, return the finished session. With
+        ``models`` (the agent holds them all) it is one counterbalanced session of them in ``order``, each
+        model driving ``trials_per_goal`` trials per goal (``algorithm`` and ``model`` are then unused).
 
         ``stop`` (an object with ``requested``, e.g. :class:`wire.lifecycle.Shutdown`) ends the wait early
         with :class:`KeyboardInterrupt`, so Ctrl-C or SIGTERM during a session shuts everything down."""
+        which = ({"models": list(models), "order": order, "trials_per_goal": trials_per_goal * len(models)} if models
+                 else {"algorithm": algorithm, "model_id": model, "trials_per_goal": trials_per_goal})
         session = self.api.create_session(SessionCreate(
-            name=name, world=world, algorithm=algorithm, model_id=model, robot_namespace=self.namespace,
-            operator="arena demo", trials_per_goal=trials_per_goal))
+            name=name, world=world, robot_namespace=self.namespace, operator="arena demo", **which))
         self._start_first_trial(session.id)
         planned, done, idle_since, restarts = session.trials_planned, -1, None, 0
         deadline = time.monotonic() + planned * timeout_per_trial / max(self.speed, 1.0)

@@ -1,5 +1,8 @@
 """Trial data as CSV (one row per trial) and JSON (sessions, trials, events; per trial also samples).
 
+A trial's algorithm, model_id and model_hash are its own: the model that drove it (in a session of one
+model, the session's).
+
 A CSV text cell that a spreadsheet would run as a formula (it starts with ``= + - @``, a tab or a carriage
 return) is written with a leading ``'``, so opening an export never runs an operator's or attacker's text.
 """
@@ -62,7 +65,7 @@ def trials_csv(trials: Iterable[TrialOut], sessions: Mapping[int, SessionOut]) -
     for t in trials:
         s = sessions[t.session_id]
         writer.writerow([_cell(v) for v in (
-            t.id, t.session_id, s.name, t.world, t.algorithm, s.model_id, s.model_hash, s.robot_namespace, s.operator,
+            t.id, t.session_id, s.name, t.world, t.algorithm, t.model_id, t.model_hash, s.robot_namespace, s.operator,
             t.goal_index, t.goal.x, t.goal.y, t.repetition, t.start.x, t.start.y, t.start.yaw, t.started_at,
             t.ended_at, t.outcome, t.auto_outcome, t.override_reason, t.episode_time, t.path_length,
             t.min_clearance, t.n_commands, t.shortest_path)])

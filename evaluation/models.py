@@ -1,11 +1,12 @@
 """The database schema as SQLAlchemy 2 typed ORM classes.
 
-A session is one evaluation campaign of one model in one world; its plan (goals x trials per goal) is
-stored with it. A trial is one run from the start pose to one goal. While a trial runs its ``outcome`` is
-NULL; ``auto_outcome`` keeps the runner's own decision when an operator overrides ``outcome``. Trajectory
-samples are the robot's poses; trial messages are raw ROS 2 CDR payloads (scan, cmd_vel, goal_pose, ...)
-the runner recorded, kept byte for byte so an export replays exactly what was on the wire. Events are the
-audit log: who did what, when.
+A session is one evaluation campaign in one world, of one model or of several in a counterbalanced order;
+its plan (goals x trials per goal, and the models' assignment) is stored with it. A trial is one run from
+the start pose to one goal, and records the model that drove it (in a session of one model, the
+session's). While a trial runs its ``outcome`` is NULL; ``auto_outcome`` keeps the runner's own decision
+when an operator overrides ``outcome``. Trajectory samples are the robot's poses; trial messages are raw
+ROS 2 CDR payloads (scan, cmd_vel, goal_pose, ...) the runner recorded, kept byte for byte so an export
+replays exactly what was on the wire. Events are the audit log: who did what, when.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ class EvalSession(Base):
     robot_namespace: Mapped[str] = mapped_column(sa.String(64))
     operator: Mapped[str] = mapped_column(sa.String(100))
     notes: Mapped[str] = mapped_column(sa.Text)
-    plan: Mapped[dict[str, Any]]  # {"goals": [[x, y], ...], "trials_per_goal": n}
+    plan: Mapped[dict[str, Any]]  # {"goals": [[x, y], ...], "trials_per_goal": n[, "models", "order", ...]}
     created_at: Mapped[datetime]
 
     trials: Mapped[list[Trial]] = relationship(back_populates="session", order_by="Trial.id")
@@ -101,6 +102,10 @@ class Trial(Base):
     min_clearance: Mapped[float | None]  # metres, robot centre to nearest obstacle
     n_commands: Mapped[int | None]  # cmd_vel messages the policy sent
     shortest_path: Mapped[float | None]  # metres; NULL: straight line start-goal (for SPL)
+    # The model that drove it: the session's, or in a session of several the one its plan assigned.
+    algorithm: Mapped[str] = mapped_column(sa.String(32), index=True, server_default="")
+    model_id: Mapped[str] = mapped_column(sa.String(200), server_default="")
+    model_hash: Mapped[str] = mapped_column(sa.String(128), server_default="")
 
     session: Mapped[EvalSession] = relationship(back_populates="trials")
 

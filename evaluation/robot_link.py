@@ -10,7 +10,8 @@ so the listener is complete (its ``bus`` attribute included) before the first ca
 agents' liveliness history comes at once.
 Decoded messages, with their raw CDR bytes for the trial's message log, go to a :class:`BusListener`.
 The runner never publishes ``cmd_vel``: it sends goals (``goal_pose``) and ``{"command": "stop"}`` to the
-agent, and resets virtual robots through their ``sim/reset`` queryable.
+agent, picks the agent's model through its ``agent/select`` queryable, and resets virtual robots through
+their ``sim/reset`` queryable.
 """
 
 from __future__ import annotations
@@ -43,6 +44,11 @@ class BusListener(Protocol):
 
 class ResetError(RuntimeError):
     """The virtual robot could not be reset (none answered, or it refused the pose)."""
+
+
+class SelectError(RuntimeError):
+    """The agent did not confirm the model a trial needs (none answered, it holds no such model, or it
+    answered for another)."""
 
 
 def _json_object(payload: bytes) -> dict[str, Any]:
@@ -190,6 +196,28 @@ class RobotBus:
             return x, y, yaw
         raise ResetError(f"no virtual robot answered on {keys.sim_reset(ns)} within {timeout} s "
                          "(is `arena sim robot` running with this namespace?)")
+
+    def select_model(self, ns: str, model_id: str, timeout: float) -> dict[str, Any]:
+        """Tell the agent of ``ns`` to drive with ``model_id`` from now on; returns its confirmation
+        (``model``, ``hash``, ``algorithm``, ``source``)."""
+        where = f"'{ns or '/'}'"
+        for reply in self.session.get(keys.agent_select(ns), payload=json.dumps({"model": model_id}), timeout=timeout):
+            if reply.ok is None:
+                raise SelectError(f"model selection on {where} failed: {reply.err.payload.to_string()}")
+            try:
+                answer = _json_object(reply.ok.payload.to_bytes())
+            except DecodeError as exc:
+                raise SelectError(f"model selection on {where}: unreadable reply: {exc}") from None
+            if answer.get("ok") is not True:
+                held = answer.get("models")
+                holds = f" (it holds {', '.join(map(str, held))})" if isinstance(held, list) else ""
+                raise SelectError(f"the agent of {where} refused model {model_id!r}: {answer.get('error')}{holds}")
+            if answer.get("model") != model_id:
+                raise SelectError(f"the agent of {where} was asked for model {model_id!r} and confirmed "
+                                  f"{answer.get('model')!r}")
+            return answer
+        raise SelectError(f"no agent answered on {keys.agent_select(ns)} within {timeout} s (start it with "
+                          f"`arena agent run --model {model_id} ...`, one --model per model of the session)")
 
     def close(self) -> None:
         for entity in self._entities:

@@ -33,6 +33,7 @@ class RobotState:
     poses: dict[str, Seen] = field(default_factory=dict)  # latest per source: tracker, odom
     tracker_state: str | None = None
     agent_alive: bool = False
+    agent_models: tuple[str, ...] = ()  # the models the agent holds, from its status
     watch: TrialWatch | None = None  # the running trial
     starting: bool = False  # a start is being prepared (reset, store)
     confirmed: bool = False  # an operator confirmed the (real) robot is at the start

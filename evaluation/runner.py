@@ -8,7 +8,9 @@ stop. A trial is interrupted, not continued, when the tracker loses the robot, n
 ``pose_timeout``, or the agent's liveliness token disappears. With ``sim`` the runner resets the
 virtual robot to its spawn (with seeded jitter) before each trial and starts the session's next planned
 trial after each valid one, so a session runs unattended; otherwise an operator confirms the robot is back
-at the start before each trial. Each robot namespace runs independently.
+at the start before each trial. Before the goal of a trial of a session of several models goes out, the
+agent is told which model drives it and must confirm it (``arena/NS/agent/select``; its hash is checked
+against the session's where it names one). Each robot namespace runs independently.
 
 Threads: Zenoh callbacks decide under one lock (microseconds of work); the database is written by
 :class:`evaluation.trial_writer.TrialWriter`; a watchdog notices missing poses; resets and follow-up
@@ -40,7 +42,7 @@ from evaluation.models import Outcome
 from evaluation.namespaces import LruMap, TrackedNamespaces
 from evaluation.outcomes import AGENT_GONE, NO_POSE, OPERATOR_ABORT, SERVICE_STOPPED, TRACKING_LOST, Ending
 from evaluation.pose_trust import Accepted
-from evaluation.robot_link import ResetError, RobotBus
+from evaluation.robot_link import ResetError, RobotBus, SelectError
 from evaluation.robot_state import RobotState, Seen, jittered_spawn
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_protocol import RunnerError
@@ -152,7 +154,9 @@ class Runner:
                 self.writer.message(watch.trial_id, Message(watch.last_t, "cmd_vel", codecs.TWIST, raw))
 
     def on_agent_status(self, ns: str, status: dict[str, Any]) -> None:
+        models = status.get("models")
         with self._cond:
+            self._robot(ns).agent_models = tuple(m for m in models if isinstance(m, str)) if isinstance(models, list) else ()
             self.hub.agent(ns, status=status)
 
     def on_tracker_status(self, ns: str, status: dict[str, Any]) -> None:
@@ -329,9 +333,11 @@ class Runner:
         try:
             if self.config.sim:
                 self._reset(robot, world, session, slot)
+            model_hash = self._select_model(robot, session, slot)
             with self._cond:
                 start = robot.fresh_pose(self.config.pose_source, self.config.pose_timeout)
-            trial = self.store.create_trial(session.id, slot, Pose(x=start.x, y=start.y, yaw=start.yaw), actor=actor)
+            trial = self.store.create_trial(session.id, slot, Pose(x=start.x, y=start.y, yaw=start.yaw),
+                                            model_hash=model_hash, actor=actor)
             with self._cond:
                 self._begin(robot, trial, world)
             return trial
@@ -355,6 +361,25 @@ class Runner:
         problem = robot.not_ready(self.config.pose_source)  # the agent or tracker may have gone meanwhile
         if problem:
             self._interrupt(robot, AGENT_GONE if not robot.agent_alive else TRACKING_LOST, problem)
+
+    def _select_model(self, robot: RobotState, session: SessionOut, slot: Slot) -> str | None:
+        """Have the agent switch to the slot's model (a session of one model: the session's, if the agent
+        holds several) and check its answer; returns the hash it reported (None: nothing to select)."""
+        model = session.plan.model_for(slot)
+        if model is None:
+            with self._cond:
+                if len(robot.agent_models) < 2:
+                    return None  # one model on both sides: it drives, as it always did
+            model = session
+        try:
+            answer = self.bus.select_model(robot.ns, model.model_id, self.config.select_timeout)
+        except SelectError as exc:
+            raise RunnerError(str(exc)) from None
+        reported = answer.get("hash") if isinstance(answer.get("hash"), str) else ""
+        if model.model_hash and reported != model.model_hash:
+            raise RunnerError(f"the agent's model {model.model_id!r} has hash {reported or '(none)'}, the session "
+                              f"names {model.model_hash}: is it the same file?")
+        return reported
 
     def _references(self, robot: RobotState) -> dict[str, Accepted]:
         """Where each source saw the robot as the trial begins: the decisive pose, and the other source's if

@@ -30,6 +30,7 @@ class RunnerConfig(FrozenConfig):
     seed: int = 0  # jitter seed, combined with the session id and the slot (reproducible per trial)
     reset_tolerance: Positive = 0.1  # m: a fresh pose this close to the reset pose means the reset took
     reset_timeout: Positive = 3.0  # s to wait for the reset's reply and then for that fresh pose
+    select_timeout: Positive = 2.0  # s to wait for the agent to confirm the model a trial needs
     auto_continue: bool = True  # with sim: start the session's next planned trial after each valid one
     live_rate: Positive = 15.0  # Hz: most events per robot per client on the live stream
     flush_interval: Positive = 0.1  # s between batched inserts of samples and messages

@@ -10,14 +10,16 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal, NamedTuple
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat, StringConstraints, computed_field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat, StringConstraints, computed_field, model_validator
 
+from domain.counterbalance import MAX_SEED, ORDERS
 from evaluation.models import Outcome
 from wire.keys import check_namespace
 
 COUNTED = (Outcome.success, Outcome.collision, Outcome.timeout)  # outcomes of a valid trial
 OVERRIDABLE = Literal["success", "collision", "timeout", "aborted"]
 MAX_ID = 2**31 - 1  # INTEGER keys on every backend
+MAX_MODELS = 8  # models one session may compare
 
 
 def _storable(text: str) -> str:
@@ -57,15 +59,52 @@ class Pose(_Record):
     yaw: FiniteFloat = 0.0
 
 
+Order = Literal[ORDERS]  # how a session of several models spreads them over its trials (domain.counterbalance)
+
+
+class ModelRef(_Record):
+    """One model of a session of several: the name the live agent knows it by (its ``--model`` argument,
+    e.g. ``dqn_general``), the hash of its file (checked against the agent's, when given) and the algorithm
+    label Table I files its trials under."""
+
+    model_id: Text(200, min_length=1)
+    model_hash: Hash = ""
+    algorithm: Algorithm
+
+
 class Plan(_Record):
-    """What a session will run: every goal ``trials_per_goal`` times (the paper: 4 goals x 4 trials)."""
+    """What a session will run: every goal ``trials_per_goal`` times (the paper: 4 goals x 4 trials). A
+    session of several models also stores them, its order and the resulting ``assignment`` (goal ->
+    repetition -> index into ``models``), fixed when the session is created."""
 
     goals: list[Point] = Field(min_length=1, max_length=64)
-    trials_per_goal: int = Field(4, ge=1, le=100)
+    trials_per_goal: int = Field(4, ge=1, le=100, description="every model's trials together")
+    models: list[ModelRef] = Field(default_factory=list, max_length=MAX_MODELS,
+                                   description="empty: the session's one model (its model_id, algorithm)")
+    order: Order | None = None
+    order_seed: int | None = Field(None, ge=0, le=MAX_SEED)
+    assignment: list[list[int]] | None = Field(None, description="[goal][repetition] -> index into models")
+
+    @model_validator(mode="after")
+    def _assignment_fits(self) -> Plan:
+        if not self.models:
+            if self.assignment is not None or self.order is not None:
+                raise ValueError("an order and an assignment belong to a plan of several models")
+            return self
+        shape_ok = self.assignment is not None and len(self.assignment) == len(self.goals) and all(
+            len(row) == self.trials_per_goal and all(0 <= m < len(self.models) for m in row) for row in self.assignment)
+        if not shape_ok:
+            raise ValueError(f"the assignment must give each of the {len(self.goals)} goals x {self.trials_per_goal} "
+                             f"trials one of the {len(self.models)} models")
+        return self
 
     def slots(self) -> list[Slot]:
         """The planned trials in run order: round by round, each round visiting every goal once."""
         return [Slot(goal_index=g, repetition=r) for r in range(self.trials_per_goal) for g in range(len(self.goals))]
+
+    def model_for(self, slot: Slot) -> ModelRef | None:
+        """The model that drives ``slot``; None in a session of one model (the session's own)."""
+        return self.models[self.assignment[slot.goal_index][slot.repetition]] if self.models else None
 
 
 class Slot(_Record):
@@ -74,9 +113,15 @@ class Slot(_Record):
 
 
 class SessionCreate(_Record):
+    """One model (``algorithm``, ``model_id``, ``model_hash``) or several (``models``, each trial driven by
+    the one ``order`` assigns it). A session of several models fills its own columns from them: algorithm
+    their labels joined by ``+`` (``dqn+ddqn``), model_id their ids joined by `` + ``, model_hash empty
+    (each trial stores its own model's)."""
+
     name: Text(200, min_length=1)
     world: WorldName
-    algorithm: Algorithm = Field(description="lower-cased; e.g. dqn or ddqn (Fisher's test compares these two)")
+    algorithm: Algorithm | None = Field(None, description="lower-cased; e.g. dqn or ddqn (Fisher's test compares "
+                                                          "these two); required unless models are given")
     model_id: Text(200) = ""
     model_hash: Hash = ""
     robot_namespace: Namespace = ""
@@ -84,7 +129,48 @@ class SessionCreate(_Record):
     notes: Text(5000) = ""
     goals: list[Point] | None = Field(None, min_length=1, max_length=64,
                                       description="default: the world's evaluation goals")
-    trials_per_goal: int = Field(4, ge=1, le=100)
+    trials_per_goal: int = Field(4, ge=1, le=100, description="with several models: all of theirs together, "
+                                                              "a multiple of their number")
+    models: list[ModelRef] | None = Field(None, min_length=2, max_length=MAX_MODELS,
+                                          description="several models in one counterbalanced session")
+    order: Order | None = Field(None, description="with models: abba (default) or random")
+    order_seed: int | None = Field(None, ge=0, le=MAX_SEED,
+                                   description="seed of the random order (default: drawn, and stored)")
+
+    @model_validator(mode="after")
+    def _one_model_or_several(self) -> SessionCreate:
+        if self.models is None:
+            if self.algorithm is None:
+                raise ValueError("give the session's algorithm (with model_id), or several models")
+            if self.order is not None or self.order_seed is not None:
+                raise ValueError("order and order_seed apply to a session of several models")
+            return self
+        if self.algorithm is not None or self.model_id or self.model_hash:
+            raise ValueError("give algorithm, model_id and model_hash for one model, or models for several; not both")
+        for field in ("model_id", "algorithm"):
+            names = [getattr(m, field) for m in self.models]
+            twice = sorted({n for n in names if names.count(n) > 1})
+            if twice:
+                hint = " (Table I and Fisher's test split by algorithm: label them apart, e.g. ddqn and ddqn-stage2)"
+                raise ValueError(f"each model needs its own {field}: {', '.join(twice)} named twice"
+                                 + (hint if field == "algorithm" else ""))
+        if self.trials_per_goal % len(self.models):
+            raise ValueError(f"trials_per_goal ({self.trials_per_goal}) must be a multiple of the number of models "
+                             f"({len(self.models)}), so that each model drives each goal equally often")
+        if self.order_seed is not None and self.order != "random":
+            raise ValueError("order_seed is the seed of order 'random'")
+        columns = self.session_columns()
+        if len(columns["algorithm"]) > 32 or len(columns["model_id"]) > 200:
+            raise ValueError("the models' algorithms joined by '+' must fit 32 characters and their ids joined by "
+                             "' + ' 200")
+        return self
+
+    def session_columns(self) -> dict[str, str]:
+        """The session's own algorithm, model_id and model_hash (of its models, if several)."""
+        if self.models is None:
+            return {"algorithm": self.algorithm, "model_id": self.model_id, "model_hash": self.model_hash}
+        return {"algorithm": "+".join(m.algorithm for m in self.models),
+                "model_id": " + ".join(m.model_id for m in self.models), "model_hash": ""}
 
 
 class SessionOut(_Record):
@@ -108,7 +194,9 @@ class TrialOut(_Record):
     id: int
     session_id: int
     world: str
-    algorithm: str
+    algorithm: str = Field(description="of the model that drove it (in a session of one model, the session's)")
+    model_id: str = ""
+    model_hash: str = Field("", description="as the agent reported it, or the session's")
     goal_index: int
     goal: Point
     repetition: int

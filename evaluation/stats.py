@@ -1,5 +1,6 @@
 """Statistics of the service's trials per world x algorithm: Table I (:mod:`domain.stats`, the definition
-`arena evaluate` uses too) and, beyond it, DQN vs DDQN compared.
+`arena evaluate` uses too) and, beyond it, DQN vs DDQN compared. A trial counts under the algorithm of the
+model that drove it, so a session of two models gives one row per model (each row lists its model ids).
 
 Definitions (also returned with every result, so a reader of an export knows them):
 
@@ -61,6 +62,7 @@ class StatsRow(BaseModel):
     collisions: int
     timeouts: int
     excluded: int  # aborted + interrupted
+    models: list[str] = Field(default_factory=list, description="the model ids of the row's trials")
 
 
 class FisherComparison(BaseModel):
@@ -117,7 +119,8 @@ def row(world: str, algorithm: str, trials: list[TrialOut]) -> StatsRow:
     """The Table-I row of finished trials."""
     table = TableRow.from_trials(TrialResult(str(t.outcome), t.episode_time, t.path_length, shortest_path(t))
                                  for t in trials)
-    return StatsRow(world=world, algorithm=algorithm, **table.to_dict())
+    models = sorted({t.model_id for t in trials if t.model_id})
+    return StatsRow(world=world, algorithm=algorithm, models=models, **table.to_dict())
 
 
 def fisher(world: str, a: StatsRow, b: StatsRow) -> FisherComparison:

@@ -34,7 +34,15 @@ from evaluation.schemas import (
     Slot,
     TrialOut,
 )
-from evaluation.store_records import MESSAGE_TOPIC, known_msgtype, plan_of, session_out, trajectory_length, trial_out
+from evaluation.store_records import (
+    MESSAGE_TOPIC,
+    known_msgtype,
+    plan_json,
+    plan_of,
+    session_out,
+    trajectory_length,
+    trial_out,
+)
 
 INTERRUPTED_REASON = "the service stopped while the trial was running"
 
@@ -114,14 +122,15 @@ class Store:
 
     def create_session(self, spec: SessionCreate, plan: Plan, actor: str = "") -> SessionOut:
         """Store a new session with its plan (goals already resolved against the world)."""
-        fields = spec.model_dump(exclude={"goals", "trials_per_goal"})
-        row = EvalSession(**fields, created_at=now(),
-                          plan={"goals": [[g.x, g.y] for g in plan.goals], "trials_per_goal": plan.trials_per_goal})
+        fields = spec.model_dump(exclude={"goals", "trials_per_goal", "models", "order", "order_seed", "algorithm",
+                                          "model_id", "model_hash"})
+        columns = spec.session_columns()
+        row = EvalSession(**fields, **columns, created_at=now(), plan=plan_json(plan))
         with self._write() as db:
             db.add(row)
             db.flush()
             self._log(db, "session_created", actor or spec.operator, row.id, name=spec.name, world=spec.world,
-                      algorithm=spec.algorithm, plan=row.plan)
+                      algorithm=columns["algorithm"], plan=row.plan)
             return session_out(row, [])
 
     def get_session(self, session_id: int) -> SessionOut:
@@ -154,8 +163,11 @@ class Store:
         return row
 
     def create_trial(self, session_id: int, slot: Slot, start: Pose, *, started_at: datetime | None = None,
-                     shortest_path: float | None = None, actor: str = "runner") -> TrialOut:
-        """Open a trial of a planned slot; the robot must not be running another trial."""
+                     shortest_path: float | None = None, model_hash: str | None = None,
+                     actor: str = "runner") -> TrialOut:
+        """Open a trial of a planned slot; the robot must not be running another trial. The trial records
+        the slot's model (the plan's, else the session's); ``model_hash``: the hash the agent reported for
+        it, stored where the session gave none."""
         with self._write() as db:
             session = self._session(db, session_id)
             plan = plan_of(session)
@@ -174,13 +186,16 @@ class Store:
             if shortest_path is not None and not (math.isfinite(shortest_path) and shortest_path > 0):
                 raise Invalid(f"shortest_path must be a positive number of metres, got {shortest_path}")
             goal = plan.goals[slot.goal_index]
+            model = plan.model_for(slot) or session
             row = Trial(session_id=session_id, goal_index=slot.goal_index, goal_x=goal.x, goal_y=goal.y,
                         repetition=slot.repetition, start_x=start.x, start_y=start.y, start_yaw=start.yaw,
-                        started_at=started_at or now(), shortest_path=shortest_path, session=session)
+                        started_at=started_at or now(), shortest_path=shortest_path, algorithm=model.algorithm,
+                        model_id=model.model_id, model_hash=model.model_hash or model_hash or "", session=session)
             db.add(row)
             db.flush()
             self._log(db, "trial_started", actor, session_id, row.id, goal_index=slot.goal_index,
-                      repetition=slot.repetition, goal=[goal.x, goal.y], start=[start.x, start.y, start.yaw])
+                      repetition=slot.repetition, goal=[goal.x, goal.y], start=[start.x, start.y, start.yaw],
+                      model_id=row.model_id, model_hash=row.model_hash, algorithm=row.algorithm)
             return trial_out(row)
 
     def _running(self, db: Session, trial_id: int, lock: bool = False) -> Trial:
@@ -297,7 +312,7 @@ class Store:
                     offset: int = 0) -> list[TrialOut]:
         query = sa.select(Trial).join(EvalSession).options(joinedload(Trial.session)).order_by(Trial.id)
         for column, value in ((Trial.session_id, session_id), (EvalSession.world, world),
-                              (EvalSession.algorithm, algorithm), (Trial.outcome, outcome)):
+                              (Trial.algorithm, algorithm), (Trial.outcome, outcome)):
             if value is not None:
                 query = query.where(column == value)
         if state is not None:

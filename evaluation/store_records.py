@@ -37,8 +37,22 @@ def trajectory_length(db: Session, trial_id: int) -> float | None:
     return path_length(np.array(xy, dtype=float).reshape(-1, 2))
 
 
+MODEL_KEYS = ("models", "order", "order_seed", "assignment")  # a plan's keys beyond goals and trials_per_goal
+
+
+def plan_json(plan: Plan) -> dict:
+    """The plan as stored: goals as [x, y] pairs; the model keys only in a session of several models, so a
+    session of one model stores exactly what it always did."""
+    stored = {"goals": [[g.x, g.y] for g in plan.goals], "trials_per_goal": plan.trials_per_goal}
+    if plan.models:
+        stored |= plan.model_dump(mode="json", include=set(MODEL_KEYS))
+    return stored
+
+
 def plan_of(row: EvalSession) -> Plan:
-    return Plan(goals=[Point(x=x, y=y) for x, y in row.plan["goals"]], trials_per_goal=row.plan["trials_per_goal"])
+    extra = {k: row.plan[k] for k in MODEL_KEYS if k in row.plan}
+    return Plan(goals=[Point(x=x, y=y) for x, y in row.plan["goals"]], trials_per_goal=row.plan["trials_per_goal"],
+                **extra)
 
 
 def session_out(row: EvalSession, trials: Sequence[Trial]) -> SessionOut:
@@ -56,7 +70,8 @@ def session_out(row: EvalSession, trials: Sequence[Trial]) -> SessionOut:
 
 
 def trial_out(row: Trial) -> TrialOut:
-    return TrialOut(id=row.id, session_id=row.session_id, world=row.session.world, algorithm=row.session.algorithm,
+    return TrialOut(id=row.id, session_id=row.session_id, world=row.session.world, algorithm=row.algorithm,
+                    model_id=row.model_id, model_hash=row.model_hash,
                     goal_index=row.goal_index, goal=Point(x=row.goal_x, y=row.goal_y), repetition=row.repetition,
                     start=Pose(x=row.start_x, y=row.start_y, yaw=row.start_yaw), started_at=row.started_at,
                     ended_at=row.ended_at, outcome=row.outcome, auto_outcome=row.auto_outcome,

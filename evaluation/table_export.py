@@ -17,7 +17,7 @@ from evaluation.stats import Stats, StatsRow
 
 CSV_COLUMNS = ["world", "algorithm", "trials", "successes", "success_rate", "success_ci95_low", "success_ci95_high",
                "episode_time_mean", "episode_time_std", "spl", "path_length_mean", "collisions", "timeouts", "excluded",
-               "episode_time_all_mean", "episode_time_all_std"]  # new columns go last: readers index the old ones
+               "episode_time_all_mean", "episode_time_all_std", "models"]  # new columns go last: readers index the old ones
 HEADERS = ["World", "Algorithm", "Trials", "Successes", "Success rate % (95 % CI)", "Episode time (s)",
            "Episode time, all (s)", "SPL", "Path length (m)", "Collisions", "Timeouts"]
 CAPTION = ("Navigation trials per world and algorithm. Success rate with Wilson 95 % interval; episode time: mean "
@@ -42,7 +42,7 @@ def to_csv(stats: Stats) -> str:
             r.world, r.algorithm, r.trials, r.successes, r.success_rate, *(r.success_ci95 or (None, None)),
             r.episode_time_mean,
             r.episode_time_std, r.spl, r.path_length_mean, r.collisions, r.timeouts, r.excluded,
-            r.episode_time_all_mean, r.episode_time_all_std)])
+            r.episode_time_all_mean, r.episode_time_all_std, " ".join(r.models))])
     return out.getvalue()
 
 

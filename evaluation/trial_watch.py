@@ -154,7 +154,8 @@ class TrialWatch:
     def status(self) -> dict:
         """What the live view shows of the trial."""
         return {"trial_id": self.trial.id, "session_id": self.trial.session_id, "goal_index": self.trial.goal_index,
-                "repetition": self.trial.repetition, "goal": list(self.goal), "timeout": self.rules.timeout,
+                "repetition": self.trial.repetition, "model_id": self.trial.model_id,
+                "algorithm": self.trial.algorithm, "goal": list(self.goal), "timeout": self.rules.timeout,
                 "elapsed": self.elapsed(), "goal_distance": self.goal_distance(), "n_commands": self.n_commands,
                 "state": "running" if self.ending is None else "finished",
                 "outcome": None if self.ending is None else self.ending.outcome.value,

@@ -264,3 +264,72 @@ def test_dashboard_is_served_at_the_root_when_present(tmp_path, store, client):
     assert "arena dashboard" in c.get("/").text
     assert c.get("/api/health").json()["status"] == "ok"
     assert "swagger" in client(store, tmp_path).get("/").text.lower()  # without a dashboard: the API docs
+
+
+TWO_MODELS = [{"model_id": "dqn_general", "algorithm": "DQN", "model_hash": "sha256:aa"},
+              {"model_id": "ddqn_general", "algorithm": "ddqn"}]
+
+
+def test_a_session_of_two_models_is_counterbalanced_and_splits_table_one_by_model(tmp_path, store, client):
+    c = client(store, tmp_path)
+    session = create_session(c, algorithm=None, models=TWO_MODELS)
+    plan = session["plan"]
+    assert (session["algorithm"], session["model_id"], session["model_hash"]) == \
+        ("dqn+ddqn", "dqn_general + ddqn_general", "")
+    assert plan["order"] == "abba" and plan["order_seed"] is None
+    assert plan["assignment"] == [[0, 1, 1, 0], [1, 0, 0, 1], [0, 1, 1, 0], [1, 0, 0, 1]]
+    assert [m["algorithm"] for m in plan["models"]] == ["dqn", "ddqn"]  # lower-cased as a session's
+    assert c.get(f"/api/sessions/{session['id']}").json()["plan"] == plan  # stored as created
+    trials = finished_trials(store, session["id"], ["success"] * 6 + ["collision", "timeout"])
+    # each trial records the model its slot was assigned, hash included where the session named one
+    for t in trials:
+        m = plan["models"][plan["assignment"][t.goal_index][t.repetition]]
+        assert (t.model_id, t.algorithm, t.model_hash) == (m["model_id"], m["algorithm"], m["model_hash"])
+    rows = c.get("/api/stats", params={"session_id": session["id"]}).json()["rows"]
+    assert [(r["algorithm"], r["models"], r["trials"]) for r in rows] == [("ddqn", ["ddqn_general"], 4),
+                                                                          ("dqn", ["dqn_general"], 4)]
+    assert sum(r["successes"] for r in rows) == 6
+    stats = c.get("/api/stats").json()
+    assert [c["a"] for c in stats["comparisons"]] == ["dqn"]  # Fisher's test within the one session
+    table = list(csv.DictReader(io.StringIO(c.get("/api/stats/table.csv").text)))
+    assert [(r["algorithm"], r["models"]) for r in table] == [("ddqn", "ddqn_general"), ("dqn", "dqn_general")]
+    only_dqn = c.get("/api/trials", params={"algorithm": "dqn"}).json()
+    assert len(only_dqn) == 4 and {t["model_id"] for t in only_dqn} == {"dqn_general"}
+    rows = list(csv.DictReader(io.StringIO(c.get("/api/export/trials.csv", params={"algorithm": "ddqn"}).text)))
+    assert {(r["model_id"], r["session_name"]) for r in rows} == {("ddqn_general", "campaign")} and len(rows) == 4
+    dump = c.get("/api/export/trials.json", params={"algorithm": "dqn"}).json()
+    assert [s["id"] for s in dump["sessions"]] == [session["id"]] and len(dump["trials"]) == 4
+
+
+def test_a_random_order_is_stored_with_its_seed_and_reproduced(tmp_path, store, client):
+    c = client(store, tmp_path)
+    one = create_session(c, algorithm=None, models=TWO_MODELS, order="random", order_seed=11, trials_per_goal=6)
+    two = create_session(c, algorithm=None, models=TWO_MODELS, order="random", order_seed=11, trials_per_goal=6)
+    assert one["plan"]["assignment"] == two["plan"]["assignment"]
+    assert all(row.count(0) == row.count(1) == 3 for row in one["plan"]["assignment"])
+    drawn = create_session(c, algorithm=None, models=TWO_MODELS, order="random")
+    assert isinstance(drawn["plan"]["order_seed"], int)  # drawn, and kept so the order can be reproduced
+
+
+@pytest.mark.parametrize("fields,message", [
+    ({"models": TWO_MODELS}, "for one model, or models for several; not both"),
+    ({"algorithm": None, "models": TWO_MODELS[:1]}, "at least 2 items"),
+    ({"algorithm": None, "models": [TWO_MODELS[0], {**TWO_MODELS[1], "model_id": "dqn_general"}]},
+     "own model_id: dqn_general named twice"),
+    ({"algorithm": None, "models": [TWO_MODELS[0], {**TWO_MODELS[1], "algorithm": "dqn"}]},
+     "own algorithm: dqn named twice"),
+    ({"algorithm": None, "models": TWO_MODELS, "trials_per_goal": 3}, "must be a multiple of the number of models"),
+    ({"algorithm": None, "models": TWO_MODELS, "order": "latin"}, "Input should be 'abba' or 'random'"),
+    ({"algorithm": None, "models": TWO_MODELS, "order_seed": 3}, "order_seed is the seed of order 'random'"),
+    ({"algorithm": None, "models": TWO_MODELS, "order": "random", "order_seed": -1}, "greater than or equal to 0"),
+    ({"order": "abba"}, "apply to a session of several models"),
+    ({"algorithm": None}, "give the session's algorithm"),
+    ({"algorithm": None, "models": [{"model_id": "", "algorithm": "dqn"}, TWO_MODELS[1]]}, "at least 1 character"),
+    ({"algorithm": None, "models": [{"model_id": "a", "algorithm": "x" * 20}, {"model_id": "b", "algorithm": "y" * 20}]},
+     "must fit 32 characters"),
+])
+def test_bad_model_lists_and_orders_are_a_422_saying_what_is_wrong(tmp_path, store, fields, message, client):
+    body = {"name": "a", "world": "stage2", "algorithm": "dqn", **fields}
+    r = client(store, tmp_path).post("/api/sessions", json=body, headers=AUTH)
+    assert r.status_code == 422 and message in r.text, r.text
+    assert store.list_sessions() == []

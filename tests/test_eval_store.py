@@ -235,3 +235,58 @@ def test_concurrent_runner_and_operator_writes_all_land(store):
     assert errors == []
     assert len(store.trajectory(trial.id)) == 200
     assert [e.detail["i"] for e in store.events(session_id=other.id) if e.kind == "note"] == list(range(20))
+
+
+def test_upgrading_from_0001_keeps_old_sessions_and_gives_their_trials_the_sessions_model(db_url):
+    from alembic import command
+
+    from evaluation.db import alembic_config
+
+    engine = create_engine(db_url)
+    with engine.begin() as conn:
+        command.upgrade(alembic_config(conn), "0001")
+    plan = '{"goals": [[1.0, 0.0], [0.0, 1.0]], "trials_per_goal": 2}'
+    with engine.begin() as conn:
+        conn.exec_driver_sql(
+            "INSERT INTO sessions (name, world, algorithm, model_id, model_hash, robot_namespace, operator, notes, "
+            f"plan, created_at) VALUES ('old', 'stage2', 'ddqn', 'ddqn_stage2', 'sha256:ab', 'tb3_1', 'ana', '', "
+            f"'{plan}', '2026-12-01 10:00:00+00:00')")
+        conn.exec_driver_sql(
+            "INSERT INTO trials (session_id, goal_index, goal_x, goal_y, repetition, start_x, start_y, start_yaw, "
+            "started_at, ended_at, outcome, auto_outcome, episode_time) VALUES (1, 0, 1.0, 0.0, 0, 0.0, 0.0, 0.0, "
+            "'2026-12-01 10:01:00+00:00', '2026-12-01 10:01:20+00:00', 'success', 'success', 20.0)")
+        conn.exec_driver_sql("INSERT INTO trajectory_samples (trial_id, t, x, y, yaw, source) "
+                             "VALUES (1, 1000.0, 0.0, 0.0, 0.0, 'tracker'), (1, 1001.0, 0.5, 0.0, 0.0, 'tracker')")
+    engine.dispose()
+    store = Store.open(db_url)  # migrates to the head
+    try:
+        session = store.get_session(1)
+        assert (session.algorithm, session.model_id, session.plan.models, session.trials_done) == \
+            ("ddqn", "ddqn_stage2", [], 1)
+        trial = store.get_trial(1)
+        assert (trial.algorithm, trial.model_id, trial.model_hash, trial.outcome) == \
+            ("ddqn", "ddqn_stage2", "sha256:ab", "success")
+        assert len(store.trajectory(1)) == 2  # the columns were added in place: no rebuilt table, no lost samples
+        assert [t.id for t in store.list_trials(algorithm="ddqn")] == [1]
+        new = store.create_trial(1, Slot(goal_index=1, repetition=0), Pose(x=0, y=0))
+        assert (new.algorithm, new.model_id, new.model_hash) == ("ddqn", "ddqn_stage2", "sha256:ab")
+    finally:
+        store.close()
+
+
+def test_a_trial_of_several_models_records_its_slots_model_and_the_agents_hash(store):
+    from evaluation.worlds import resolve_plan
+
+    spec = SessionCreate(name="both", world="stage2", robot_namespace="tb3_1", goals=GOALS, trials_per_goal=2,
+                         models=[{"model_id": "dqn_general", "algorithm": "dqn", "model_hash": "sha256:d"},
+                                 {"model_id": "ddqn_general", "algorithm": "ddqn"}])
+    session = store.create_session(spec, resolve_plan(spec, None))
+    assert session.plan.assignment == [[0, 1], [1, 0]] and session.algorithm == "dqn+ddqn"
+    first = store.create_trial(session.id, Slot(goal_index=0, repetition=0), Pose(x=0, y=0), model_hash="sha256:x")
+    assert (first.model_id, first.algorithm, first.model_hash) == ("dqn_general", "dqn", "sha256:d")  # the session's
+    store.finish_trial(first.id, "success")
+    second = store.create_trial(session.id, Slot(goal_index=1, repetition=0), Pose(x=0, y=0), model_hash="sha256:e")
+    assert (second.model_id, second.algorithm, second.model_hash) == ("ddqn_general", "ddqn", "sha256:e")
+    started = [e.detail for e in store.events(trial_id=second.id) if e.kind == "trial_started"]
+    assert started[0]["model_id"] == "ddqn_general"
+    assert store.get_session(session.id).plan == session.plan

@@ -118,3 +118,28 @@ def test_tls_identities_decide_who_commands_the_robot(tls_router):
     finally:
         for s in (robot, agent, viewer):
             s.close()
+
+
+def _answers(session, key: str) -> list[bytes]:
+    replies = session.get(key, payload=json.dumps({"model": "dqn_general"}), timeout=1.0)
+    return [r.ok.payload.to_bytes() for r in replies if r.ok is not None]
+
+
+def test_only_the_service_selects_the_agents_model_and_only_the_agent_answers(router):
+    agent, service, viewer = (_client(role, router) for role in ("agent", "evaluation", "viewer"))
+    key = keys.agent_select("tb3_1")
+    try:
+        queryable = agent.declare_queryable(key, lambda q: q.reply(key, b'{"ok": true, "model": "dqn_general"}'))
+        for _ in range(15):
+            if _answers(service, key):
+                break
+            time.sleep(0.2)
+        assert _answers(service, key) == [b'{"ok": true, "model": "dqn_general"}'], "the service must reach the agent"
+        assert _answers(viewer, key) == [], "a client with another identity must not switch the agent's model"
+        queryable.undeclare()
+        viewer.declare_queryable(key, lambda q: q.reply(key, b'{"ok": true, "model": "dqn_general"}'))
+        time.sleep(0.5)
+        assert _answers(service, key) == [], "a client with another identity must not answer for the agent"
+    finally:
+        for s in (agent, service, viewer):
+            s.close()

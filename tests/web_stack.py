@@ -122,8 +122,9 @@ def start_robot(*extra: str) -> Process:
     return robot
 
 
-def start_agent() -> Process:
-    agent = Process([PYTHON, str(REPO / "tests" / "procs" / "web_agent.py"), NS])
+def start_agent(*models: str) -> Process:
+    """The scripted agent; holding ``models``, it answers model selections for them."""
+    agent = Process([PYTHON, str(REPO / "tests" / "procs" / "web_agent.py"), NS, *models])
     agent.wait_for_line("ready")
     return agent
 
@@ -142,8 +143,8 @@ def stack():
             started.append(start_robot(*extra))
             return started[-1]
 
-        def agent(self) -> Process:
-            started.append(start_agent())
+        def agent(self, *models: str) -> Process:
+            started.append(start_agent(*models))
             return started[-1]
 
     yield Stack()

@@ -84,6 +84,14 @@ def agent_control(ns: str = "") -> str:
     return _own(ns, "agent", "control")
 
 
+def agent_select(ns: str = "") -> str:
+    """Queryable of a robot's live agent: which of the models it holds drives from now on. Query JSON
+    {"model": NAME} (its ``--model`` argument); reply {"ok": true, "model", "hash", "algorithm", "source"} once
+    it switched (its goal dropped, as a stop drops it), or {"ok": false, "error", "models"}. The evaluation
+    service asks before each trial of a session of several models and checks the reply."""
+    return _own(ns, "agent", "select")
+
+
 def tracker_alive(ns: str = "") -> str:
     """Liveliness token the overhead tracker holds for each robot it follows: when the tracker dies its
     token vanishes at once, so the agent stops without waiting for the pose to go stale."""

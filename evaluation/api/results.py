@@ -64,7 +64,7 @@ def stats_latex(store: StoreDep, where: Filter) -> LaTeXResponse:
 def export_trials_csv(store: StoreDep, where: Filter) -> CSVResponse:
     """One row per trial with its session's fields."""
     trials = store.list_trials(**where.model_dump())
-    sessions = {s.id: s for s in store.list_sessions(world=where.world, algorithm=where.algorithm)}
+    sessions = {s.id: s for s in store.list_sessions(world=where.world)}  # a trial's algorithm may not be its session's
     return CSVResponse(trials_csv(trials, sessions),
                        headers={"Content-Disposition": 'attachment; filename="trials.csv"'})
 
@@ -73,8 +73,9 @@ def export_trials_csv(store: StoreDep, where: Filter) -> CSVResponse:
 def export_trials_json(store: StoreDep, where: Filter) -> Export:
     """Sessions, trials and the event log (trajectories: per trial, ``/api/trials/{id}/export.json``)."""
     trials = store.list_trials(**where.model_dump())
-    sessions = [s for s in store.list_sessions(world=where.world, algorithm=where.algorithm)
-                if where.session_id in (None, s.id)]
+    with_trials = {t.session_id for t in trials}  # a session of several models holds trials of several algorithms
+    sessions = [s for s in store.list_sessions(world=where.world) if where.session_id in (None, s.id)
+                and (where.algorithm in (None, s.algorithm) or s.id in with_trials)]
     events = [e for s in sessions for e in store.events(session_id=s.id)]
     return Export(generated_at=now(), sessions=sessions, trials=trials, events=events)
 

@@ -143,7 +143,8 @@ export class LiveArena {
     Object.assign(item.dataset, { state: lost ? "lost" : "ok", px: px.toFixed(1), py: py.toFixed(1),
       x: pose.x.toFixed(3), y: pose.y.toFixed(3), yaw: pose.yaw.toFixed(3) });
     const why = r.lostReason ? `LOST (${r.lostReason})` : "LOST (no pose)";
-    const agent = r.agent ? ` · agent ${r.agent.alive ? "up" : "down"}` : "";
+    const driving = r.agent?.alive && r.agent.status?.model_name ? ` (${r.agent.status.model_name})` : "";
+    const agent = r.agent ? ` · agent ${r.agent.alive ? "up" : "down"}${driving}` : "";
     const where = `x ${num(pose.x)} m, y ${num(pose.y)} m, ${num((pose.yaw * 180) / Math.PI, 0)}°`;
     const text = (lost ? why : where) + agent;
     if (item.lastChild.textContent !== text) item.lastChild.textContent = text;

@@ -1,4 +1,5 @@
-// The form that creates a session: name, world, algorithm, model, robot, goals x trials per goal.
+// The form that creates a session: name, world, algorithm, model (or several models and their order), robot,
+// goals x trials per goal.
 
 import { credentials, post, worldGeometry } from "./api.js";
 import { $, el, replaceChildren, say } from "./dom.js";
@@ -13,6 +14,20 @@ export function parseGoals(text) {
     }
     return { x: parts[0], y: parts[1] };
   });
+}
+
+/** "algorithm model [hash]" per line -> [{algorithm, model_id, model_hash}]; throws naming the bad line. */
+export function parseModels(text) {
+  const lines = text.split("\n").map((l) => l.trim()).filter(Boolean);
+  const models = lines.map((line, i) => {
+    const parts = line.split(/\s+/);
+    if (parts.length < 2 || parts.length > 3) {
+      throw new Error(`models, line ${i + 1}: expected "algorithm model [hash]", got "${line}"`);
+    }
+    return { algorithm: parts[0], model_id: parts[1], model_hash: parts[2] ?? "" };
+  });
+  if (models.length === 1) throw new Error("models: give two or more (one model: use Algorithm and Model)");
+  return models;
 }
 
 export class SessionForm {
@@ -46,8 +61,10 @@ export class SessionForm {
   async submit() {
     const f = this.form.elements;
     let goals;
+    let models;
     try {
       goals = parseGoals(f.goals.value);
+      models = parseModels(f.models.value);
     } catch (err) {
       return say(this.message, err.message, "error");
     }
@@ -57,6 +74,10 @@ export class SessionForm {
       operator: credentials.operator, notes: f.notes.value, trials_per_goal: Number(f.trials_per_goal.value),
       goals: goals.length ? goals : null,
     };
+    if (models.length) { // the session's own algorithm and model follow from its models
+      Object.assign(spec, { algorithm: null, model_id: "", models, order: f.order.value });
+      if (f.order.value === "random" && f.order_seed.value.trim()) spec.order_seed = Number(f.order_seed.value);
+    }
     try {
       const session = await post("/api/sessions", spec);
       say(this.message, `Created session #${session.id}: ${session.trials_planned} trials planned`, "ok");

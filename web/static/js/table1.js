@@ -1,5 +1,6 @@
 // Table I: per world, each algorithm's success rate (Wilson 95 % interval), episode time mean ± std,
-// SPL, collisions and timeouts; DQN and DDQN side by side, then any other algorithm. Beside it, Fisher's
+// SPL, collisions and timeouts; DQN and DDQN side by side, then any other algorithm, each headed by the
+// models its trials were driven by (a trial counts under its own model's algorithm). Beside it, Fisher's
 // test DQN vs DDQN with its power at these counts, and the trials per algorithm an exact test would need
 // to tell the observed rates apart (/api/stats/plan, as `arena study plan`).
 
@@ -17,6 +18,12 @@ export function algorithmOrder(rows) {
   const names = [...new Set(rows.map((r) => r.algorithm))];
   const rank = (a) => (PREFERRED.includes(a) ? PREFERRED.indexOf(a) : PREFERRED.length);
   return names.sort((a, b) => rank(a) - rank(b) || a.localeCompare(b));
+}
+
+/** The model ids an algorithm's rows count (a session of two models gives each its own row). */
+function modelsOf(rows, algorithm) {
+  const ids = [...new Set(rows.filter((r) => r.algorithm === algorithm).flatMap((r) => r.models ?? []))].sort();
+  return ids.length ? el("span", { class: "models", text: ` · ${ids.join(", ")}` }) : null;
 }
 
 function cells(row) {
@@ -70,7 +77,7 @@ export function renderTable1(container, stats, fetchPlan = null) {
   const head = el("thead", {},
     el("tr", {}, el("th", { rowspan: 2, scope: "col", text: "World" }),
       algorithms.map((a) => el("th", { colspan: COLUMNS.length, scope: "colgroup", class: "group",
-        text: a.toUpperCase() })),
+        dataset: { algorithm: a } }, a.toUpperCase(), modelsOf(stats.rows, a))),
       el("th", { rowspan: 2, scope: "col", text: "Fisher p (power), DQN vs DDQN" }),
       el("th", { rowspan: 2, scope: "col", text: "Trials for 80 % power" })),
     el("tr", {}, algorithms.map(() => COLUMNS.map((c) => el("th", { scope: "col", text: c })))));

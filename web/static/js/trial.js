@@ -7,6 +7,24 @@ import { askOverride, confirmAction } from "./dialogs.js";
 import { $, duration, el, localTime, num, outcomeBadge, replaceChildren, say, sessionLabel } from "./dom.js";
 
 const POLL_MS = 2000;
+const ORDERS = { abba: "ABBA blocks across goals", random: "seeded random" };
+
+/** "dqn_general (DQN)": a trial's model, or a session's models entry. */
+function modelLabel(m) {
+  return m.model_id ? `${m.model_id} (${m.algorithm.toUpperCase()})` : m.algorithm.toUpperCase();
+}
+
+/** The model the plan assigns a slot (null in a session of one model). */
+function plannedModel(session, slot) {
+  const plan = session.plan;
+  return plan.models?.length ? plan.models[plan.assignment[slot.goal_index][slot.repetition]] : null;
+}
+
+function sessionModels(s) {
+  if (!s.plan.models?.length) return s.model_id || "–";
+  const order = s.plan.order === "random" ? `${ORDERS.random}, seed ${s.plan.order_seed}` : ORDERS[s.plan.order];
+  return `${s.plan.models.map(modelLabel).join(", ")} · order: ${order}`;
+}
 
 export class TrialPanel {
   constructor({ onSession, onChange }) {
@@ -100,7 +118,7 @@ export class TrialPanel {
     } else {
       const row = (k, v) => [el("dt", { text: k }), el("dd", { text: v })];
       replaceChildren(info, row("Name", s.name), row("World", s.world), row("Algorithm", s.algorithm.toUpperCase()),
-        row("Model", s.model_id || "–"), row("Robot", s.robot_namespace || "/"), row("Operator", s.operator || "–"),
+        row(s.plan.models?.length ? "Models" : "Model", sessionModels(s)), row("Robot", s.robot_namespace || "/"), row("Operator", s.operator || "–"),
         row("Progress", `${s.trials_done} of ${s.trials_planned} trials`), s.notes ? row("Notes", s.notes) : null);
     }
     const trial = this.running() || this.trials.at(-1) || null;
@@ -110,6 +128,10 @@ export class TrialPanel {
     $("#now-goal-label").textContent = next ? "Next goal" : "Goal";
     $("#now-goal").textContent = goal ? `G${slot.goal_index} (${num(goal.x)}, ${num(goal.y)}) m` : "–";
     $("#now-repetition").textContent = slot && s ? `${slot.repetition + 1} of ${s.plan.trials_per_goal}` : "–";
+    // the model of the running (or last) trial as stored, or the one the plan assigns the next slot
+    const model = next ? (plannedModel(s, next) ?? s) : trial;
+    $("#now-model-label").textContent = next ? "Next model" : "Model";
+    $("#now-model").textContent = model ? modelLabel(model) : "–";
     const outcome = $("#now-outcome");
     outcome.textContent = trial ? (trial.outcome ?? "running") : "–";
     outcome.dataset.outcome = trial ? (trial.outcome ?? "running") : "";
@@ -137,6 +159,7 @@ export class TrialPanel {
     const body = $("#session-trials tbody");
     replaceChildren(body, this.trials.slice().reverse().map((t) => el("tr", { dataset: { trialId: t.id } },
       el("td", { text: `#${t.id}` }), el("td", { text: `G${t.goal_index} · ${t.repetition + 1}` }),
+      el("td", { class: "model", text: modelLabel(t) }),
       el("td", {}, outcomeBadge(t), t.override_reason
         ? el("span", { class: "note", text: ` (was ${t.auto_outcome}: ${t.override_reason})` }) : null),
       el("td", { text: duration(t.episode_time), title: `started ${localTime(t.started_at)}` }),
@@ -161,7 +184,8 @@ export class TrialPanel {
     const goal = s.plan.goals[s.next_slot.goal_index];
     const ok = await confirmAction("Start a trial? The robot will drive.",
       `Session "${s.name}": goal G${s.next_slot.goal_index} at (${num(goal.x)}, ${num(goal.y)}) m, repetition ` +
-      `${s.next_slot.repetition + 1} of ${s.plan.trials_per_goal}. Make sure the arena is clear.`, "Start trial");
+      `${s.next_slot.repetition + 1} of ${s.plan.trials_per_goal}, model ${modelLabel(plannedModel(s, s.next_slot) ?? s)}. ` +
+      "Make sure the arena is clear.", "Start trial");
     if (!ok) return;
     await this.act("Start trial", () => post(`/api/sessions/${s.id}/trials`, { operator: credentials.operator }));
   }
