@@ -135,9 +135,10 @@ class AgentNode:
             with self._lock:
                 self._publish_status()
 
-    def _publish_status(self) -> None:
+    def status(self) -> dict:
+        """What ``arena/NS/agent/status`` carries: the last decision, the model in use and the counters."""
         d, p = self.last, self.policy
-        status = {"namespace": self.ns, "state": d.state, "reason": d.reason,
+        return {"namespace": self.ns, "state": d.state, "reason": d.reason,
                   "goal": list(p.goal) if p.goal else None, "action": d.action,
                   "cmd": {"linear": d.linear, "angular": d.angular}, "distance_to_goal": d.distance,
                   "latency_ms": None if self.latency_ms is None else round(self.latency_ms, 3),
@@ -146,7 +147,9 @@ class AgentNode:
                   "commands": self.commands, "rejected_goals": p.rejected_goals, "goal_refusal": p.goal_refusal,
                   "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(),
                   "t": time.time()}
-        self._status.put(json.dumps(status))
+
+    def _publish_status(self) -> None:
+        self._status.put(json.dumps(self.status()))
         self.last_status = time.monotonic()
 
     def stop(self) -> None:

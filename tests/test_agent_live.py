@@ -1,15 +1,18 @@
-"""The live policy's decisions: the training observation rebuilt from a wire scan, and every hold rule."""
+"""The live policy's decisions: the training observation rebuilt from a wire scan, every hold rule, and the
+node switching between the models it holds when the service selects one."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
 import torch
-from helpers import shipped_model
+from helpers import shipped_model, wait_until
 
 from agent.live import LivePolicy, observed_ranges, state_vector
+from agent.live_node import AgentNode
 from agent.model_file import action_spec, load_model, observation_spec, save_model
 from agent.networks import PAPER_NETWORK, build_q_network
 from domain.task import TaskConfig
@@ -17,7 +20,8 @@ from domain.world import load_world
 from sim import kinematics, lidar
 from sim.lidar import LidarModel
 from sim.vec_env import BatchedNavEnv
-from wire import codecs
+from wire import codecs, keys
+from wire.session import open_session
 
 torch.set_num_threads(1)
 
@@ -272,3 +276,41 @@ def test_stop_command_drops_the_goal_until_the_next_one(tmp_path):
     assert (held.state, held.reason, held.linear, held.angular) == ("holding", "no goal", 0.0, 0.0)
     policy.on_goal(codecs.Pose2DStamped(-1.0, 0.0, 0.0, 0.0, frame_id="map"))
     assert policy.decide().state == "driving"
+
+
+def test_an_agent_holding_two_models_switches_on_selection_and_says_which_drives(zenoh_ports, tmp_path):
+    world = load_world("stage1")
+    turn_left, turn_right = constant_action_model(tmp_path / "left.pt", 4), constant_action_model(tmp_path / "right.pt", 0)
+    policy = LivePolicy(turn_left, TaskConfig.paper(), use_tracker=False)
+    node_session, session = open_session(), open_session()
+    node = AgentNode(node_session, policy, "tb3_1", "odom", {"left": turn_left, "right": turn_right})
+
+    def select(name) -> dict:
+        replies = list(session.get(keys.agent_select("tb3_1"), payload=json.dumps({"model": name}), timeout=5.0))
+        return json.loads(replies[0].ok.payload.to_bytes())
+
+    def drive() -> int:
+        policy.on_goal(codecs.Pose2DStamped(1.0, 0.0, 0.0, 0.0, frame_id="map"))
+        policy.on_scan(wire_scan(world, (0, 0, 0)))
+        policy.on_pose(0.0, 0.0, 0.0)
+        return policy.decide().action
+
+    try:
+        assert (node.active, drive()) == ("left", 4)
+        answer = wait_until(lambda: select("right"), 10, "the agent's answer")
+        assert answer == {"ok": True, "model": "right", "hash": turn_right.hash, "algorithm": "ddqn",
+                          "source": turn_right.source}
+        assert turn_right.hash.startswith("sha256:") and turn_right.hash != turn_left.hash
+        assert policy.goal is None and policy.decide().reason == "no goal"  # the old goal is not driven on
+        assert drive() == 0  # the selected model decides now
+        status = node.status()
+        assert (status["model_name"], status["model_hash"], status["models"], status["model"]) == \
+            ("right", turn_right.hash, ["left", "right"], turn_right.source)
+        refused = select("ddqn_stage9")
+        assert refused["ok"] is False and "holds no model 'ddqn_stage9'" in refused["error"]
+        assert refused["models"] == ["left", "right"] and node.active == "right"
+        assert select(None)["ok"] is False  # no name: refused, not a crash
+    finally:
+        node.stop()
+        session.close()
+        node_session.close()

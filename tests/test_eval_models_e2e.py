@@ -79,6 +79,15 @@ def test_each_trial_is_driven_by_its_assigned_model_and_stores_it(zenoh_ports, t
             with pytest.raises(RunnerError, match="refused model 'ddqn_stage2'.*holds dqn_general, ddqn_general"):
                 runner.start_trial(missing, missing.next_slot, "e2e")
             assert store.list_trials(session_id=missing.id) == []
+            # and so is a model whose file is not the one the session names
+            spec = spec.model_copy(update={"name": "other file", "models": [
+                ModelRef(model_id="dqn_general", algorithm="dqn", model_hash="sha256:0123"),
+                ModelRef(model_id="ddqn_general", algorithm="ddqn")]})
+            other = store.create_session(spec, resolve_plan(spec, None))
+            with pytest.raises(RunnerError, match="model 'dqn_general' has hash sha256:[0-9a-f]{64}, the session "
+                                                  "names sha256:0123"):
+                runner.start_trial(other, other.next_slot, "e2e")
+            assert store.list_trials(session_id=other.id) == []
         finally:
             subscriber.undeclare()
             listener.close()
