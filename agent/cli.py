@@ -7,6 +7,16 @@ import argparse
 from wire.options import add_zenoh_args
 
 
+class AppendModel(argparse.Action):
+    """``--model`` given once is ``args.model`` as it always was; every one given (in order) is also in
+    ``args.models``, the first of them staying ``args.model``."""
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        namespace.models = [*(getattr(namespace, "models", None) or []), values]
+        if len(namespace.models) == 1:
+            namespace.model = values
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     t = sub.add_parser("train", help="train a DQN or DDQN policy in the batched simulator",
                        description="Train a Q-network on a world; writes episodes.csv, checkpoints, model.pt and "
@@ -80,7 +90,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="Subscribes scan, pose and goal_pose; publishes one cmd_vel per scan. Holds "
                                     "(zero Twist) on stale scan or pose (> 0.5 s), no goal, goal reached, "
                                     "tracker lost, and on exit.")
-    r.add_argument("--model", required=True, action="append",
+    r.add_argument("--model", required=True, action=AppendModel,
                    help="model file, run directory or shipped name (e.g. ddqn_stage2); repeat it to hold several "
                         "(e.g. --model dqn_general --model ddqn_general): the first drives until the evaluation "
                         "service selects another by this name for a trial of a session of several models")

@@ -175,7 +175,7 @@ def run_agent(args: argparse.Namespace) -> int:
     if not args.max_age > 0:
         raise ValueError(f"--max-age must be > 0, got {args.max_age}")
     configure_torch_for_cpu(1)
-    names = [args.model] if isinstance(args.model, str) else list(args.model)
+    names = list(getattr(args, "models", None) or [args.model])
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ValueError(f"--model {', '.join(twice)} given twice")

@@ -52,6 +52,8 @@ def test_parser_contract_and_input_errors(tmp_path, capsys):
     args = build_parser().parse_args(["agent", "run", "--model", "ddqn_stage2", "--namespace", "tb3_1", "--pose", "odom",
                                       "--connect", "tcp/127.0.0.1:7447"])
     assert (args.model, args.namespace, args.pose, args.connect) == ("ddqn_stage2", "tb3_1", "odom", ["tcp/127.0.0.1:7447"])
+    args = build_parser().parse_args(["agent", "run", "--model", "dqn_general", "--model", "ddqn_general"])
+    assert (args.model, args.models) == ("dqn_general", ["dqn_general", "ddqn_general"])  # several: the first drives
     args = build_parser().parse_args(["train", "--algo", "ddqn", "--world", "stage2", "--out", "runs/x"])
     assert (args.episodes, args.seed, args.preset, args.resume) == (None, 1, "fast", False)
     assert main(["train", "--world", "stage1", "--out", str(tmp_path / "x")]) == 2
