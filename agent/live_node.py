@@ -139,14 +139,14 @@ class AgentNode:
         """What ``arena/NS/agent/status`` carries: the last decision, the model in use and the counters."""
         d, p = self.last, self.policy
         return {"namespace": self.ns, "state": d.state, "reason": d.reason,
-                  "goal": list(p.goal) if p.goal else None, "action": d.action,
-                  "cmd": {"linear": d.linear, "angular": d.angular}, "distance_to_goal": d.distance,
-                  "latency_ms": None if self.latency_ms is None else round(self.latency_ms, 3),
-                  "pose_source": self.pose_source, "model": p.model.source, "algorithm": p.model.algorithm,
-                  "model_name": self.active, "model_hash": p.model.hash, "models": list(self.models),
-                  "commands": self.commands, "rejected_goals": p.rejected_goals, "goal_refusal": p.goal_refusal,
-                  "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(),
-                  "t": time.time()}
+                "goal": list(p.goal) if p.goal else None, "action": d.action,
+                "cmd": {"linear": d.linear, "angular": d.angular}, "distance_to_goal": d.distance,
+                "latency_ms": None if self.latency_ms is None else round(self.latency_ms, 3),
+                "pose_source": self.pose_source, "model": p.model.source, "algorithm": p.model.algorithm,
+                "model_name": self.active, "model_hash": p.model.hash, "models": list(self.models),
+                "commands": self.commands, "rejected_goals": p.rejected_goals, "goal_refusal": p.goal_refusal,
+                "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(),
+                "t": time.time()}
 
     def _publish_status(self) -> None:
         self._status.put(json.dumps(self.status()))

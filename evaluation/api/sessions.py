@@ -17,8 +17,10 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
 @router.post("", status_code=status.HTTP_201_CREATED, dependencies=WRITE, responses=errors(401, 422))
 def create_session(spec: SessionCreate, store: StoreDep, settings: SettingsDep,
                    runner: OptionalRunnerDep) -> SessionOut:
-    """A new evaluation session; its plan defaults to the world's evaluation goals x 4 trials each. A runner
-    that follows robots starts following the session's robot at once."""
+    """A new evaluation session; its plan defaults to the world's evaluation goals x 4 trials each. With
+    ``models`` one session compares several, each trial assigned one by ``order`` (ABBA blocks across goals,
+    or a seeded random order), stored with the plan. A runner that follows robots starts following the
+    session's robot at once."""
     plan = resolve_plan(spec, settings.worlds_dir)
     session = store.create_session(spec, plan)
     track = getattr(runner, "track", None)
