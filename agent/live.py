@@ -85,6 +85,7 @@ class LivePolicy:
         self.rejected_goals = 0
         self.goal_refusal: str | None = None  # why the last refused goal was refused
         self.rejected_scans = 0
+        self.stalled = False  # the goal was dropped after this process stalled; holding until the next one
 
     # --- inputs (called from Zenoh callback threads) -------------------------------------------------
     def on_scan(self, scan: Scan) -> None:
@@ -121,7 +122,7 @@ class LivePolicy:
             log.warning("refused %s", why)
             return False
         with self._lock:
-            self.goal, self.goal_reached = (goal.x, goal.y), False
+            self.goal, self.goal_reached, self.stalled = (goal.x, goal.y), False, False
         log.info("new goal (%.2f, %.2f) in frame %s", goal.x, goal.y, goal.frame_id)
         return True
 
@@ -131,9 +132,20 @@ class LivePolicy:
         if not (isinstance(command, dict) and command.get("command") == "stop"):
             return False
         with self._lock:
-            self.goal, self.goal_reached = None, False
+            self.goal, self.goal_reached, self.stalled = None, False, False
         log.info("stop requested: holding until the next goal")
         return True
+
+    def on_stall(self, seconds: float) -> None:
+        """This process did not run for ``seconds`` (SIGSTOP, swapping, a debugger): the robot has stopped on its
+        motor timeout, and the service may have ended the trial or stopped the robot meanwhile, its stop still
+        queued behind the scans that came in. Drop the goal and hold until a new one (the service sends the
+        goal again if its trial still runs)."""
+        with self._lock:
+            if self.goal is None:
+                return
+            self.goal, self.goal_reached, self.stalled = None, False, True
+        log.warning("did not run for %.2f s: goal dropped, holding until the next goal", seconds)
 
     def on_tracker_status(self, status: dict) -> None:
         state = status.get("state") if isinstance(status, dict) else None
@@ -150,7 +162,7 @@ class LivePolicy:
         with self._lock:
             scan, pose, goal = self.scan, self.pose, self.goal
             if goal is None:
-                return self._hold("no goal")
+                return self._hold("stalled" if self.stalled else "no goal")
             if self.use_tracker and self.tracker_lost:
                 return self._hold("tracker lost")
             if scan is None or now - scan[0] > self.max_age:

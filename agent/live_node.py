@@ -4,7 +4,11 @@ Subscribes ``scan``, the pose (``tracked_pose`` from the overhead tracker, or ``
 ``goal_pose`` and, with the tracker, its JSON status; publishes one ``cmd_vel`` per scan, held to the
 Burger's limits (:func:`domain.robot.clamp_twist`) whatever the model's actions ask. A watchdog tick
 (10 Hz) re-decides when scans stop coming, so the robot is told to stop within about ``max_age`` + 0.1 s of
-its last fresh input. It holds a liveliness token (``arena/NS/agent/alive``) and publishes a JSON status on
+its last fresh input. A process that did not run for longer than ``max_age`` (SIGSTOP and SIGCONT, swapping:
+its heartbeat, refreshed by the watchdog and every command, is that old) drops its goal before it acts on
+anything that queued up meanwhile (:meth:`agent.live.LivePolicy.on_stall`), so a woken agent never drives on
+stale scans or past an emergency stop still in its queue. It holds a liveliness token
+(``arena/NS/agent/alive``) and publishes a JSON status on
 ``arena/NS/agent/status`` at least twice a second. On SIGINT/SIGTERM it sends a zero Twist and closes.
 """
 
@@ -41,6 +45,8 @@ class AgentNode:
         self.last_status = 0.0
         self.latency_ms: float | None = None
         self.commands = 0
+        self.stalls = 0
+        self._beat = time.monotonic()  # when this process last ran its watchdog or a command (under _lock)
         self._cmd = session.declare_publisher(keys.cmd_vel(self.ns))
         self._status = session.declare_publisher(keys.agent_status(self.ns))
         self._subs = [
@@ -76,8 +82,17 @@ class AgentNode:
         self.policy.on_scan(scan)
         self._act(received)
 
+    def _heartbeat(self) -> None:
+        """Under ``_lock``: a gap over ``max_age`` since the last beat means the process was stalled."""
+        now = time.monotonic()
+        if now - self._beat > self.policy.max_age:
+            self.stalls += 1
+            self.policy.on_stall(now - self._beat)
+        self._beat = now
+
     def _act(self, since: float) -> None:
         with self._lock:  # scan callbacks and the watchdog never interleave their commands
+            self._heartbeat()
             decision = self.policy.decide()
             self._cmd.put(codecs.encode_twist(*clamp_twist(decision.linear, decision.angular)))
             self.latency_ms = (time.monotonic() - since) * 1e3
@@ -90,10 +105,14 @@ class AgentNode:
     def tick(self) -> None:
         """Watchdog: without fresh scans nobody calls :meth:`_act`; re-decide (and so stop) from here."""
         now = time.monotonic()
-        if now - self.last_decided >= WATCHDOG_PERIOD * 2:
-            self._act(now)
-        elif now - self.last_status >= STATUS_PERIOD:
-            with self._lock:
+        with self._lock:
+            stalled = now - self._beat > self.policy.max_age
+        if stalled or now - self.last_decided >= WATCHDOG_PERIOD * 2:
+            self._act(now)  # after a stall: the zero Twist and the "stalled" status go out now
+            return
+        with self._lock:
+            self._heartbeat()
+            if now - self.last_status >= STATUS_PERIOD:
                 self._publish_status()
 
     def _publish_status(self) -> None:
@@ -104,7 +123,7 @@ class AgentNode:
                   "latency_ms": None if self.latency_ms is None else round(self.latency_ms, 3),
                   "pose_source": self.pose_source, "model": p.model.source, "algorithm": p.model.algorithm,
                   "commands": self.commands, "rejected_goals": p.rejected_goals, "goal_refusal": p.goal_refusal,
-                  "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(),
+                  "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(), "stalls": self.stalls,
                   "t": time.time()}
         self._status.put(json.dumps(status))
         self.last_status = time.monotonic()

@@ -31,7 +31,7 @@ from fastapi.responses import JSONResponse
 from domain import __version__
 from domain.json_safe import finite
 from domain.world import WorldError
-from evaluation.api import health, live, results, runs, sessions, trials, worlds
+from evaluation.api import health, live, results, runs, sessions, stop, trials, worlds
 from evaluation.api.openapi import install_strict_openapi
 from evaluation.api.query import UNKNOWN_QUERY
 from evaluation.api_docs import install_api_docs
@@ -53,7 +53,7 @@ Requests that start a trial, move the robot or change stored data need `Authoriz
 ERROR_STATUS = {NotFound: status.HTTP_404_NOT_FOUND, Conflict: status.HTTP_409_CONFLICT,
                 RunnerError: status.HTTP_409_CONFLICT, Invalid: status.HTTP_422_UNPROCESSABLE_CONTENT,
                 WorldError: status.HTTP_422_UNPROCESSABLE_CONTENT}
-ROUTERS = (sessions, trials, results, worlds, runs, live, health)  # modules of evaluation.api, under /api
+ROUTERS = (sessions, trials, results, stop, worlds, runs, live, health)  # modules of evaluation.api, under /api
 RunnerFactory = Callable[[Store, Settings], TrialRunner | None]
 ECHO_CHARS = 100  # of the offending input a 422 repeats
 

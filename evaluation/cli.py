@@ -31,6 +31,32 @@ def register(subparsers) -> None:
     add_zenoh_args(p)
     p.set_defaults(func=serve)
 
+    s = subparsers.add_parser("stop", help="emergency stop: halt a robot (or all) now, abort its trial, pause its sessions",
+                              description="Asks the evaluation service to stop the robot (zero velocity from the "
+                                          "service itself, even if the agent hangs), abort its running trial "
+                                          "(emergency_stop) and pause its sessions until an operator resumes them. "
+                                          "If the service is unreachable, publishes zero velocity directly over "
+                                          "Zenoh (not recorded; exit 1).")
+    s.add_argument("--namespace", metavar="NS", help="the robot to stop, e.g. tb3_1 (default: every robot)")
+    s.add_argument("--url", default=f"http://{DEFAULT_HOST}:{DEFAULT_PORT}",
+                   help=f"the evaluation service (default: http://{DEFAULT_HOST}:{DEFAULT_PORT})")
+    s.add_argument("--data-dir", type=Path, help="the service's data dir, for its token (default: $ARENA_DATA_DIR or ./data)")
+    s.add_argument("--token-file", type=Path, help="API token file (default: DATA_DIR/token)")
+    s.add_argument("--operator", default="arena stop", help="who stops (kept in the event log)")
+    s.add_argument("--reason", default="", help="why (kept in the event log)")
+    s.add_argument("--timeout", type=float, default=2.0, metavar="S",
+                   help="seconds to wait for the service before stopping directly (default: 2)")
+    s.add_argument("--no-direct", action="store_true",
+                   help="if the service is unreachable, fail (exit 2) instead of publishing zero velocity over Zenoh")
+    add_zenoh_args(s)
+    s.set_defaults(func=_stop)
+
+
+def _stop(args: argparse.Namespace) -> int:
+    from evaluation.stop_command import run_stop
+
+    return run_stop(args)
+
 
 def _runner_factory(args: argparse.Namespace):
     """What creates the trial runner at start-up (its Zenoh session), or None with --no-runner. The runner's

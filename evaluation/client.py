@@ -32,6 +32,8 @@ from evaluation.schemas import (
     SampleOut,
     SessionCreate,
     SessionOut,
+    StopOut,
+    StopRequest,
     TrialOut,
     TrialStart,
 )
@@ -171,6 +173,14 @@ class EvaluationClient:
     def confirm_start(self, session_id: int, action: OperatorAction | None = None) -> EventOut:
         """The operator confirms the robot is back at the start pose."""
         return _load(EventOut, self.post(f"/api/sessions/{session_id}/confirm-start", _body(action)))
+
+    def resume_session(self, session_id: int, action: OperatorAction | None = None) -> SessionOut:
+        """Lift a session's pause (after an emergency stop or a low battery)."""
+        return _load(SessionOut, self.post(f"/api/sessions/{session_id}/resume", _body(action)))
+
+    def emergency_stop(self, request: StopRequest | None = None) -> StopOut:
+        """Stop one robot (``request.namespace``) or every robot now, abort its trial, pause its sessions."""
+        return _load(StopOut, self.post("/api/stop", _body(request)))
 
     # --- trials -------------------------------------------------------------------------------------------
 

@@ -17,6 +17,8 @@ for everyone.
   reconnecting client loses no part of the trail.
 - ``pose`` {ns, t, x, y, yaw, source, trial_id, elapsed, goal_distance}: the latest pose; while a trial runs
   (``trial_id`` set), append it to the trail.
+- ``battery`` {ns, t, voltage, mean, percentage, current, level (ok | warn | pause), warn_voltage,
+  pause_voltage}: the robot's ``battery_state`` (``mean``: over the last second, what the thresholds judge).
 - ``agent`` {ns, alive, status}, ``tracker`` {ns, status}, ``scan`` {ns, t, angle_min, angle_increment,
   ranges} (decimated, with ``?scan=true`` only).
 """
@@ -37,7 +39,7 @@ from domain.json_safe import finite
 from evaluation.namespaces import LruMap
 from wire.codecs import Scan
 
-STATE_CHANNELS = ("trial", "pose", "agent", "tracker")  # sent in this order, trail replay after "trial"
+STATE_CHANNELS = ("trial", "pose", "agent", "tracker", "battery")  # sent in this order, trail replay after "trial"
 
 
 class _Robot:
@@ -106,6 +108,10 @@ class LiveHub:
     def tracker(self, ns: str, status: dict[str, Any]) -> None:
         with self._lock:
             self._set(ns, "tracker", {"status": finite(status)})
+
+    def battery(self, ns: str, status: dict[str, Any]) -> None:
+        with self._lock:
+            self._set(ns, "battery", finite(status))
 
     def scan(self, ns: str, scan: Scan) -> None:
         step = max(1, math.ceil(len(scan.ranges) / self.scan_beams))

@@ -5,7 +5,8 @@ stored with it. A trial is one run from the start pose to one goal. While a tria
 NULL; ``auto_outcome`` keeps the runner's own decision when an operator overrides ``outcome``. Trajectory
 samples are the robot's poses; trial messages are raw ROS 2 CDR payloads (scan, cmd_vel, goal_pose, ...)
 the runner recorded, kept byte for byte so an export replays exactly what was on the wire. Events are the
-audit log: who did what, when.
+audit log: who did what, when. A paused session (``paused_reason`` set: an emergency stop, a low battery) starts
+no trial until an operator resumes it.
 """
 
 from __future__ import annotations
@@ -75,6 +76,9 @@ class EvalSession(Base):
     notes: Mapped[str] = mapped_column(sa.Text)
     plan: Mapped[dict[str, Any]]  # {"goals": [[x, y], ...], "trials_per_goal": n}
     created_at: Mapped[datetime]
+    paused_reason: Mapped[str | None] = mapped_column(sa.String(40))  # emergency_stop | battery_low; NULL: not paused
+    paused_at: Mapped[datetime | None]
+    paused_by: Mapped[str | None] = mapped_column(sa.String(100))
 
     trials: Mapped[list[Trial]] = relationship(back_populates="session", order_by="Trial.id")
 
@@ -101,6 +105,8 @@ class Trial(Base):
     min_clearance: Mapped[float | None]  # metres, robot centre to nearest obstacle
     n_commands: Mapped[int | None]  # cmd_vel messages the policy sent
     shortest_path: Mapped[float | None]  # metres; NULL: straight line start-goal (for SPL)
+    battery_start: Mapped[float | None]  # volts when the trial started; NULL: no battery_state heard
+    battery_end: Mapped[float | None]  # volts when it ended
 
     session: Mapped[EvalSession] = relationship(back_populates="trials")
 

@@ -73,6 +73,7 @@ NO_POSE = Ending(Outcome.interrupted, "no_pose")  # no pose of the decisive sour
 AGENT_GONE = Ending(Outcome.interrupted, "agent_gone")  # the agent's liveliness token disappeared
 SERVICE_STOPPED = Ending(Outcome.interrupted, "service_stopped")
 OPERATOR_ABORT = Ending(Outcome.aborted, "operator_abort")
+EMERGENCY_STOP = Ending(Outcome.aborted, "emergency_stop")  # an operator's emergency stop (dashboard, arena stop)
 
 
 def goal_distance(x: float, y: float, goal: tuple[float, float]) -> float:

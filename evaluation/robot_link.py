@@ -1,7 +1,7 @@
 """The runner's side of the wire: what it hears from every robot and what it sends them.
 
 One set of wildcard subscribers covers every robot namespace on the network (``**/tracked_pose``,
-``**/odom``, ``**/scan``, ``**/cmd_vel``, ``arena/**/agent/status``, ``arena/**/tracker/status``,
+``**/odom``, ``**/scan``, ``**/cmd_vel``, ``**/battery_state``, ``arena/**/agent/status``, ``arena/**/tracker/status``,
 ``arena/**/sim/event`` and the agents' liveliness tokens), so a robot needs no configuration
 here beyond its namespace: a session's or ``arena serve --robot``'s (``admits``, from
 :class:`evaluation.namespaces.TrackedNamespaces`); messages of any other namespace are dropped here.
@@ -9,8 +9,9 @@ The bus starts in two steps: building it declares nothing, :meth:`RobotBus.start
 so the listener is complete (its ``bus`` attribute included) before the first callback, which for the
 agents' liveliness history comes at once.
 Decoded messages, with their raw CDR bytes for the trial's message log, go to a :class:`BusListener`.
-The runner never publishes ``cmd_vel``: it sends goals (``goal_pose``) and ``{"command": "stop"}`` to the
-agent, and resets virtual robots through their ``sim/reset`` queryable.
+The runner sends goals (``goal_pose``) and ``{"command": "stop"}`` to the agent, and resets virtual robots
+through their ``sim/reset`` queryable; it publishes ``cmd_vel`` only in an emergency stop, and then only zero
+Twists (:mod:`evaluation.estop`).
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ class BusListener(Protocol):
     def on_tracker_status(self, ns: str, status: dict[str, Any]) -> None: ...
     def on_agent_alive(self, ns: str, alive: bool, announced: bool = True) -> None: ...
     def on_sim_event(self, ns: str, event: dict[str, Any]) -> None: ...
+    def on_battery(self, ns: str, battery: codecs.Battery) -> None: ...
 
 
 class ResetError(RuntimeError):
@@ -106,6 +108,7 @@ class RobotBus:
                             lambda ns, v: listener.on_scan(ns, v[1], v[0])),
             self._subscribe(f"{ANY}/cmd_vel", _ros("cmd_vel"), _with_raw(codecs.decode_twist),
                             lambda ns, v: listener.on_command(ns, v[1], v[0])),
+            self._subscribe(f"{ANY}/battery_state", _ros("battery_state"), codecs.decode_battery, listener.on_battery),
             self._subscribe(f"{root}/{ANY}/agent/status", _own("agent/status"), _json_object, listener.on_agent_status),
             self._subscribe(f"{root}/{ANY}/tracker/status", _own("tracker/status"), _json_object,
                             listener.on_tracker_status),

@@ -8,7 +8,10 @@ stop. A trial is interrupted, not continued, when the tracker loses the robot, n
 ``pose_timeout``, or the agent's liveliness token disappears. With ``sim`` the runner resets the
 virtual robot to its spawn (with seeded jitter) before each trial and starts the session's next planned
 trial after each valid one, so a session runs unattended; otherwise an operator confirms the robot is back
-at the start before each trial. Each robot namespace runs independently.
+at the start before each trial. Each robot namespace runs independently. Each trial stores the battery
+voltage it starts and ends at; a low battery warns and then pauses the robot's sessions
+(:mod:`evaluation.battery`); an emergency stop (:meth:`Runner.emergency_stop`) zeroes the robot's velocity
+itself (:mod:`evaluation.estop`), aborts its trial and pauses its sessions (:mod:`evaluation.session_pause`).
 
 Threads: Zenoh callbacks decide under one lock (microseconds of work); the database is written by
 :class:`evaluation.trial_writer.TrialWriter`; a watchdog notices missing poses; resets and follow-up
@@ -35,16 +38,28 @@ from typing import Any
 import zenoh
 
 from domain.world import World
+from evaluation.battery import BatteryMonitor
+from evaluation.estop import ZeroTwistHold
 from evaluation.live_hub import LiveHub
 from evaluation.models import Outcome
 from evaluation.namespaces import LruMap, TrackedNamespaces
-from evaluation.outcomes import AGENT_GONE, NO_POSE, OPERATOR_ABORT, SERVICE_STOPPED, TRACKING_LOST, Ending
+from evaluation.outcomes import (
+    AGENT_GONE,
+    EMERGENCY_STOP,
+    NO_POSE,
+    OPERATOR_ABORT,
+    SERVICE_STOPPED,
+    TRACKING_LOST,
+    Ending,
+)
 from evaluation.pose_trust import Accepted
 from evaluation.robot_link import ResetError, RobotBus
 from evaluation.robot_state import RobotState, Seen, jittered_spawn
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_protocol import RunnerError
-from evaluation.schemas import COUNTED, Message, Pose, Sample, SessionOut, Slot, TrialOut
+from evaluation.schemas import COUNTED, Message, Pose, Sample, SessionOut, Slot, StopOut, TrialOut
+from evaluation.session_pause import BATTERY_LOW, SessionPauses
+from evaluation.session_pause import EMERGENCY_STOP as STOPPED
 from evaluation.store import Store
 from evaluation.trial_watch import TrialWatch
 from evaluation.trial_writer import TrialWriter
@@ -73,6 +88,9 @@ class Runner:
         self._closing: dict[int, Future] = {}  # trials ended here and not yet closed in the store
         self._stopping = threading.Event()
         self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="trial-start")
+        self.batteries = BatteryMonitor(self.config.battery)
+        self.pauses = SessionPauses(store)
+        self.estop = ZeroTwistHold(session, self.config.estop_hold)
         self.bus = RobotBus(session, self, self.namespaces.admits)
         self._watchdog = threading.Thread(target=self._watch_poses, name="pose-watchdog", daemon=True)
         self._watchdog.start()
@@ -154,6 +172,11 @@ class Runner:
     def on_agent_status(self, ns: str, status: dict[str, Any]) -> None:
         with self._cond:
             self.hub.agent(ns, status=status)
+            watch = self._robots[ns].watch if ns in self._robots else None
+            if watch is not None and status.get("reason") == "stalled":
+                # The agent stalled and dropped its goal (agent.live_node); the trial still runs: send it again.
+                goal = self.bus.publish_goal(ns, watch.trial.goal.x, watch.trial.goal.y, watch.t0)
+                self.writer.message(watch.trial_id, Message(watch.last_t, "goal_pose", codecs.POSE_STAMPED, goal))
 
     def on_tracker_status(self, ns: str, status: dict[str, Any]) -> None:
         with self._cond:
@@ -183,6 +206,30 @@ class Runner:
             with self._cond:
                 self._robot(ns).reset_t = float(event["t"])
                 self._cond.notify_all()
+
+    def on_battery(self, ns: str, battery: codecs.Battery) -> None:
+        with self._cond:
+            robot = self._robot(ns)
+            crossed, status = self.batteries.update(ns, battery)
+            self.hub.battery(ns, status)
+            session_id = robot.watch.trial.session_id if robot.watch is not None else None
+        if crossed in ("warn", "pause"):
+            try:
+                self._pool.submit(self._battery_low, ns, crossed, status, session_id)
+            except RuntimeError:  # the runner closed meanwhile
+                pass
+
+    def _battery_low(self, ns: str, level: str, status: dict, session_id: int | None) -> None:
+        """Log the warning, or pause the robot's sessions (the running trial finishes; none starts after it)."""
+        detail = {"namespace": ns, "voltage": status["mean"], "warn_voltage": status["warn_voltage"],
+                  "pause_voltage": status["pause_voltage"]}
+        if level == "warn":
+            log.warning("robot '%s': battery at %.2f V, under %.2f V", ns or "/", status["mean"], status["warn_voltage"])
+            self.store.add_event("battery_warning", "runner", session_id=session_id, detail=detail)
+        else:
+            paused = self.pauses.pause([ns], BATTERY_LOW, "runner", detail)
+            log.warning("robot '%s': battery at %.2f V, under %.2f V: sessions %s paused", ns or "/", status["mean"],
+                        status["pause_voltage"], paused)
 
     def _watch_poses(self) -> None:
         """Interrupt trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds)."""
@@ -218,7 +265,8 @@ class Runner:
         watch.ending = ending
         self.bus.send_stop(robot.ns)
         doubted, counts = watch.trust_events()
-        done = self.writer.finish(watch.trial_id, ending.outcome, actor=actor, metrics=watch.metrics(),
+        done = self.writer.finish(watch.trial_id, ending.outcome, actor=actor,
+                                  metrics={**watch.metrics(), "battery_end": self.batteries.voltage(robot.ns)},
                                   detail={"reason": ending.reason, **counts, **(detail or {})},
                                   events=doubted + (events or []))
         self._closing[watch.trial_id] = done
@@ -292,6 +340,42 @@ class Runner:
                                   f"within {self.config.start_tolerance} m")
             robot.confirmed = True
 
+    def emergency_stop(self, namespace: str | None, operator: str, reason: str) -> StopOut:
+        """Zero velocity to the robot (None: every robot the service knows) at once and for ``estop_hold``
+        seconds, its agent told to stop, its running trial aborted (reason ``emergency_stop``) and its
+        sessions paused until an operator resumes them."""
+        targets = ([keys.check_namespace(namespace)] if namespace is not None else
+                   sorted(set(self._robots) | self.namespaces.configured | self.store.session_namespaces()))
+        self.estop.hold(targets)  # first: nothing below may delay the zero Twists
+        with self._cond:
+            self.pauses.stopped(targets)
+            for ns in targets:
+                self.bus.send_stop(ns)
+            running = [r for r in self._robots.values() if r.ns in targets and r.watch is not None]
+            trials = [r.watch.trial_id for r in running]
+            done = [self._end(r, EMERGENCY_STOP, actor=operator or "operator", detail={"note": reason})
+                    for r in running]
+        paused = self.pauses.pause(None if namespace is None else targets, STOPPED, operator or "operator",
+                                   {"reason": reason, "namespaces": targets, "trials_aborted": trials})
+        for future in done:
+            future.result(FINISH_WAIT)
+        log.warning("emergency stop of %s by %s: trials %s aborted, sessions %s paused",
+                    [ns or "/" for ns in targets], operator or "operator", trials, paused)
+        return StopOut(namespaces=targets, trials_aborted=trials, sessions_paused=paused, hold_s=self.estop.hold_s)
+
+    def resume_session(self, session: SessionOut, operator: str, note: str) -> SessionOut:
+        """Let a paused session run again; refused while its robot's battery is under the pause voltage."""
+        ns = session.robot_namespace
+        with self._cond:
+            voltage = self.batteries.voltage(ns)
+        floor = self.config.battery.pause_voltage
+        if voltage is not None and voltage < floor:
+            raise RunnerError(f"robot '{ns or '/'}' battery is at {voltage:.2f} V, under the pause voltage "
+                              f"{floor:g} V: swap or charge the battery first")
+        resumed = self.pauses.resume(session, operator, note)
+        self.estop.release(ns)
+        return resumed
+
     def close(self) -> None:
         self._stopping.set()
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -307,6 +391,7 @@ class Runner:
                 pass
         self.writer.close()
         self.hub.close()
+        self.estop.close()
         self.bus.close()
         self.session.close()
 
@@ -316,7 +401,8 @@ class Runner:
         return find_world(session.world, self.worlds_dir)
 
     def _start(self, session: SessionOut, slot: Slot, actor: str) -> TrialOut:
-        world, ns = self._world(session), session.robot_namespace
+        world, ns, began = self._world(session), session.robot_namespace, time.monotonic()
+        self.pauses.check(session)
         with self._cond:
             robot = self._robot(ns)
             if self._stopping.is_set():
@@ -331,9 +417,17 @@ class Runner:
                 self._reset(robot, world, session, slot)
             with self._cond:
                 start = robot.fresh_pose(self.config.pose_source, self.config.pose_timeout)
-            trial = self.store.create_trial(session.id, slot, Pose(x=start.x, y=start.y, yaw=start.yaw), actor=actor)
+                battery = self.batteries.voltage(ns)
+            trial = self.store.create_trial(session.id, slot, Pose(x=start.x, y=start.y, yaw=start.yaw),
+                                            battery_start=battery, actor=actor)
             with self._cond:
-                self._begin(robot, trial, world)
+                stopped = self.pauses.stopped_during(ns, began)
+                if not stopped:
+                    self._begin(robot, trial, world)
+            if stopped:  # an emergency stop came while this start was being prepared: no goal goes out
+                self.store.finish_trial(trial.id, Outcome.aborted, actor=actor, battery_end=battery,
+                                        reason=EMERGENCY_STOP.reason, note="emergency stop while the trial started")
+                raise RunnerError(f"robot '{robot.name}' was emergency-stopped while the trial started")
             return trial
         finally:
             with self._cond:

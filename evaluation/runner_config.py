@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator
 
 from domain.config import FrozenConfig
+from evaluation.battery import BatteryRules
 from evaluation.outcomes import TrialRules
 from evaluation.pose_trust import TrustRules
 from wire import keys
@@ -33,6 +34,8 @@ class RunnerConfig(FrozenConfig):
     auto_continue: bool = True  # with sim: start the session's next planned trial after each valid one
     live_rate: Positive = 15.0  # Hz: most events per robot per client on the live stream
     flush_interval: Positive = 0.1  # s between batched inserts of samples and messages
+    battery: BatteryRules = BatteryRules()  # warn / pause voltages (evaluation.battery)
+    estop_hold: Positive = 2.0  # s the service itself publishes zero Twists on a stopped robot's cmd_vel
 
     @field_validator("robots")
     @classmethod

@@ -30,10 +30,20 @@ def add_runner_args(parser: argparse.ArgumentParser) -> None:
                         "'' are always followed, any other robot's messages are dropped")
     g.add_argument("--live-rate", type=float, metavar="HZ",
                    help="most live-stream events per robot per client and second (default: 15)")
+    g.add_argument("--battery-warn", type=float, metavar="V",
+                   help="log a warning when the robot's battery (1 s mean of battery_state) falls under this "
+                        "(default: 11.5 V, about 40 %% of a Burger's 3S Li-Po)")
+    g.add_argument("--battery-pause", type=float, metavar="V",
+                   help="pause the robot's sessions when its battery falls under this (default: 11.2 V, above "
+                        "the 11.0 V at which the TurtleBot3 firmware cuts the motors)")
+    g.add_argument("--estop-hold", type=float, metavar="S",
+                   help="after an emergency stop, publish zero velocity on the robot's cmd_vel for this long "
+                        "(default: 2 s), in case its agent hangs")
 
 
 def runner_config(args: argparse.Namespace):
     """The :class:`evaluation.runner_config.RunnerConfig` the options ask for."""
+    from evaluation.battery import BatteryRules
     from evaluation.outcomes import TrialRules
     from evaluation.runner_config import RunnerConfig
 
@@ -41,5 +51,9 @@ def runner_config(args: argparse.Namespace):
     rules = {k: v for k, v in rules.items() if v is not None}
     given = {"jitter": tuple(args.jitter) if args.jitter else None, "seed": args.seed, "live_rate": args.live_rate,
              "rules": TrialRules(**rules) if rules else None,
-             "robots": tuple(args.robots) if args.robots else None}
+             "robots": tuple(args.robots) if args.robots else None, "estop_hold": args.estop_hold}
+    battery = {"warn_voltage": args.battery_warn, "pause_voltage": args.battery_pause}
+    battery = {k: v for k, v in battery.items() if v is not None}
+    if battery:
+        given["battery"] = BatteryRules(**battery)
     return RunnerConfig(sim=args.sim, pose_source=args.pose, **{k: v for k, v in given.items() if v is not None})

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Protocol, runtime_checkable
 
-from evaluation.schemas import SessionOut, Slot, TrialOut
+from evaluation.schemas import SessionOut, Slot, StopOut, TrialOut
 
 
 class RunnerError(RuntimeError):
@@ -34,6 +34,13 @@ class TrialRunner(Protocol):
 
     def confirm_at_start(self, session: SessionOut, operator: str) -> None:
         """The operator says the robot is back at the start pose (the runner may check the tracker)."""
+
+    def emergency_stop(self, namespace: str | None, operator: str, reason: str) -> StopOut:
+        """Stop the robot (None: every robot) now even if its agent hangs, abort its running trial (reason
+        ``emergency_stop``) and pause its sessions; returns what it did."""
+
+    def resume_session(self, session: SessionOut, operator: str, note: str) -> SessionOut:
+        """Lift a session's pause (the runner may refuse, e.g. while the battery is still low)."""
 
     def close(self) -> None:
         """Stop driving (zero velocity), finish or interrupt what runs, close the Zenoh session."""

@@ -87,6 +87,14 @@ class SessionCreate(_Record):
     trials_per_goal: int = Field(4, ge=1, le=100)
 
 
+class Paused(_Record):
+    """Why a session starts no trial until an operator resumes it."""
+
+    reason: str = Field(description="emergency_stop or battery_low")
+    at: datetime
+    by: str = Field(description="who or what paused it (an operator, or the runner for a low battery)")
+
+
 class SessionOut(_Record):
     id: int
     name: str
@@ -102,6 +110,8 @@ class SessionOut(_Record):
     trials_done: int = Field(description="planned slots with a valid outcome (success, collision, timeout)")
     trials_planned: int
     next_slot: Slot | None = Field(description="the next planned trial; null once the plan is complete")
+    paused: Paused | None = Field(None, description="set while the session is paused: no trial starts until "
+                                                    "POST /api/sessions/{id}/resume")
 
 
 class TrialOut(_Record):
@@ -123,6 +133,8 @@ class TrialOut(_Record):
     min_clearance: float | None = Field(description="metres from the robot centre to the nearest obstacle")
     n_commands: int | None
     shortest_path: float | None = Field(description="metres; null: straight line start-goal")
+    battery_start: float | None = Field(None, description="battery volts as the trial started; null: none heard")
+    battery_end: float | None = Field(None, description="battery volts as it ended")
 
     @computed_field
     @property
@@ -159,6 +171,21 @@ class TrialStart(_Record):
 class OperatorAction(_Record):
     operator: Text(100) = ""
     note: Text(2000) = ""
+
+
+class StopRequest(_Record):
+    """An emergency stop: of one robot, or (no namespace) of every robot the service follows."""
+
+    namespace: Namespace | None = Field(None, description="the robot to stop; null: every robot")
+    operator: Text(100) = ""
+    reason: Text(2000) = ""
+
+
+class StopOut(_Record):
+    namespaces: list[str] = Field(description="robots sent zero velocity")
+    trials_aborted: list[int] = Field(description="running trials ended as aborted (reason emergency_stop)")
+    sessions_paused: list[int] = Field(description="sessions of those robots, paused until resumed")
+    hold_s: float = Field(description="seconds the service publishes zero Twists on each robot's cmd_vel")
 
 
 class AbortRequest(_Record):

@@ -43,6 +43,14 @@ def now() -> datetime:
     return datetime.now(UTC)
 
 
+def paused_refusal(session_id: int, reason: str, by: str | None) -> str:
+    """The 409 sentence for a trial asked of a paused session."""
+    why = {"emergency_stop": "after an emergency stop", "battery_low": "because the robot's battery is low"}
+    return (f"session {session_id} is paused {why.get(reason, f'({reason})')}"
+            f"{f' (by {by})' if by else ''}: no trial starts until an operator resumes it "
+            f"(POST /api/sessions/{session_id}/resume, or Resume on the dashboard)")
+
+
 class Store:
     def __init__(self, engine: Engine) -> None:
         self.engine = engine
@@ -139,6 +147,32 @@ class Store:
         with self._read() as db:
             return [session_out(row, row.trials) for row in db.scalars(query.limit(limit).offset(offset))]
 
+    def pause_sessions(self, namespaces: Iterable[str] | None, reason: str, actor: str,
+                       detail: dict[str, Any] | None = None) -> list[int]:
+        """Pause the sessions of robots ``namespaces`` (None: of every robot) whose plan is not complete and which
+        are not paused already; returns their ids. A paused session starts no trial until :meth:`resume_session`."""
+        query = sa.select(EvalSession).options(selectinload(EvalSession.trials)).where(
+            EvalSession.paused_reason.is_(None)).order_by(EvalSession.id)
+        if namespaces is not None:
+            query = query.where(EvalSession.robot_namespace.in_(list(namespaces)))
+        with self._write() as db:
+            rows = [r for r in db.scalars(query.with_for_update()) if session_out(r, r.trials).next_slot is not None]
+            for row in rows:
+                row.paused_reason, row.paused_at, row.paused_by = reason, now(), actor or "anonymous"
+                self._log(db, "session_paused", actor, row.id, reason=reason, **(detail or {}))
+            return [row.id for row in rows]
+
+    def resume_session(self, session_id: int, actor: str, note: str = "") -> SessionOut:
+        """An operator lets a paused session start trials again (Conflict if it is not paused)."""
+        with self._write() as db:
+            row = self._session(db, session_id)
+            if row.paused_reason is None:
+                raise Conflict(f"session {session_id} is not paused")
+            self._log(db, "session_resumed", actor, session_id, paused_reason=row.paused_reason,
+                      paused_by=row.paused_by, note=note)
+            row.paused_reason = row.paused_at = row.paused_by = None
+            return session_out(row, row.trials)
+
     def session_namespaces(self) -> set[str]:
         """The robot namespaces sessions name: the robots the runner follows (besides configured ones)."""
         with self._read() as db:
@@ -154,11 +188,15 @@ class Store:
         return row
 
     def create_trial(self, session_id: int, slot: Slot, start: Pose, *, started_at: datetime | None = None,
-                     shortest_path: float | None = None, actor: str = "runner") -> TrialOut:
-        """Open a trial of a planned slot; the robot must not be running another trial."""
+                     shortest_path: float | None = None, battery_start: float | None = None,
+                     actor: str = "runner") -> TrialOut:
+        """Open a trial of a planned slot; the robot must not be running another trial, its session not be
+        paused."""
         with self._write() as db:
             session = self._session(db, session_id)
             plan = plan_of(session)
+            if session.paused_reason is not None:
+                raise Conflict(paused_refusal(session_id, session.paused_reason, session.paused_by))
             if slot.goal_index >= len(plan.goals) or slot.repetition >= plan.trials_per_goal:
                 raise Invalid(f"slot goal {slot.goal_index} repetition {slot.repetition} is not in the plan of "
                               f"session {session_id} ({len(plan.goals)} goals x {plan.trials_per_goal} trials)")
@@ -173,10 +211,13 @@ class Store:
                                "already has a result; override that trial's outcome to 'aborted' to run it again")
             if shortest_path is not None and not (math.isfinite(shortest_path) and shortest_path > 0):
                 raise Invalid(f"shortest_path must be a positive number of metres, got {shortest_path}")
+            if battery_start is not None:
+                check_finite("trial battery_start", battery_start)
             goal = plan.goals[slot.goal_index]
             row = Trial(session_id=session_id, goal_index=slot.goal_index, goal_x=goal.x, goal_y=goal.y,
                         repetition=slot.repetition, start_x=start.x, start_y=start.y, start_yaw=start.yaw,
-                        started_at=started_at or now(), shortest_path=shortest_path, session=session)
+                        started_at=started_at or now(), shortest_path=shortest_path, battery_start=battery_start,
+                        session=session)
             db.add(row)
             db.flush()
             self._log(db, "trial_started", actor, session_id, row.id, goal_index=slot.goal_index,
@@ -238,8 +279,8 @@ class Store:
 
     def finish_trial(self, trial_id: int, outcome: Outcome | str, *, ended_at: datetime | None = None,
                      episode_time: float | None = None, path_length: float | None = None,
-                     min_clearance: float | None = None, n_commands: int | None = None, actor: str = "runner",
-                     **detail: Any) -> TrialOut:
+                     min_clearance: float | None = None, n_commands: int | None = None,
+                     battery_end: float | None = None, actor: str = "runner", **detail: Any) -> TrialOut:
         """Close a running trial with the runner's decision. Missing ``episode_time`` is end minus start;
         missing ``path_length`` is the length of the stored trajectory (of its first sample's source)."""
         try:
@@ -251,9 +292,9 @@ class Store:
             row.ended_at = ended_at or now()
             row.episode_time = episode_time if episode_time is not None else (row.ended_at - row.started_at).total_seconds()
             row.path_length = path_length if path_length is not None else trajectory_length(db, trial_id)
-            row.min_clearance, row.n_commands = min_clearance, n_commands
-            check_finite(f"trial {trial_id} metrics", *(v for v in (row.episode_time, row.path_length, min_clearance)
-                                                        if v is not None))
+            row.min_clearance, row.n_commands, row.battery_end = min_clearance, n_commands, battery_end
+            check_finite(f"trial {trial_id} metrics", *(v for v in (row.episode_time, row.path_length, min_clearance,
+                                                                    battery_end) if v is not None))
             row.outcome = row.auto_outcome = outcome
             self._log(db, "trial_finished", actor, row.session_id, trial_id, outcome=outcome.value,
                       episode_time=row.episode_time, path_length=row.path_length, min_clearance=min_clearance,

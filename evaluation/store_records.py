@@ -10,7 +10,7 @@ import sqlalchemy as sa
 from sqlalchemy.orm import Session
 
 from evaluation.models import EvalSession, TrajectorySample, Trial
-from evaluation.schemas import COUNTED, Plan, Point, Pose, SessionOut, Slot, TrialOut
+from evaluation.schemas import COUNTED, Paused, Plan, Point, Pose, SessionOut, Slot, TrialOut
 from wire.codecs import typestore
 
 MESSAGE_TOPIC = re.compile(r"^[A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*$")
@@ -52,7 +52,9 @@ def session_out(row: EvalSession, trials: Sequence[Trial]) -> SessionOut:
                       model_hash=row.model_hash, robot_namespace=row.robot_namespace, operator=row.operator,
                       notes=row.notes, plan=plan, created_at=row.created_at,
                       trials_done=sum((s.goal_index, s.repetition) in done for s in slots), trials_planned=len(slots),
-                      next_slot=Slot.model_validate(pending[0]) if pending else None)
+                      next_slot=Slot.model_validate(pending[0]) if pending else None,
+                      paused=(None if row.paused_reason is None else
+                              Paused(reason=row.paused_reason, at=row.paused_at, by=row.paused_by or "")))
 
 
 def trial_out(row: Trial) -> TrialOut:
@@ -61,4 +63,5 @@ def trial_out(row: Trial) -> TrialOut:
                     start=Pose(x=row.start_x, y=row.start_y, yaw=row.start_yaw), started_at=row.started_at,
                     ended_at=row.ended_at, outcome=row.outcome, auto_outcome=row.auto_outcome,
                     override_reason=row.override_reason, episode_time=row.episode_time, path_length=row.path_length,
-                    min_clearance=row.min_clearance, n_commands=row.n_commands, shortest_path=row.shortest_path)
+                    min_clearance=row.min_clearance, n_commands=row.n_commands, shortest_path=row.shortest_path,
+                    battery_start=row.battery_start, battery_end=row.battery_end)

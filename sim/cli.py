@@ -69,6 +69,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="max relative error of each wheel's odometry travel, drawn per robot (default 0.01)")
     m.add_argument("--odom-slip", type=float, default=None, metavar="FRAC",
                    help="std of each wheel's relative travel error per 1/30 s tick (default 0.02)")
+    b = r.add_argument_group("battery (sensor_msgs/BatteryState on battery_state, 5 Hz; model: sim/battery.py)")
+    b.add_argument("--battery-drain", type=float, default=1.0, metavar="F",
+                   help="drain the 3S Li-Po F times faster than the real 1.8 Ah pack (default 1; 0: never; tests use "
+                        "a few hundred to reach the service's battery thresholds within seconds)")
+    b.add_argument("--battery-charge", type=float, default=1.0, metavar="FRAC",
+                   help="state of charge at start, 0-1 (default 1: full, 12.55 V at rest)")
     _add_camera_args(r)
     add_zenoh_args(r)
     r.set_defaults(func=_run_robot)

@@ -100,15 +100,23 @@ def robot_models(args: argparse.Namespace):
     return realism, LidarModel.realistic(args.lidar_driver or "lds01"), odometry
 
 
+def battery_model(args: argparse.Namespace):
+    """The :class:`sim.battery.BatteryModel` of ``--battery-drain`` and ``--battery-charge``."""
+    from sim.battery import BatteryModel
+
+    return BatteryModel(drain=args.battery_drain, charge=args.battery_charge)
+
+
 def run_robot(args: argparse.Namespace) -> int:
     from sim.virtual_robot import VirtualRobot
 
     world = load_world(args.world)
     realism, scanner, odometry = robot_models(args)
+    battery = battery_model(args)
     shutdown = Shutdown()
     session = open_session(zenoh_options(args))
     robot = VirtualRobot(world, session, args.namespace, speed=args.speed, seed=args.seed, spawn=args.spawn,
-                         realism=realism, scanner=scanner, odometry=odometry)
+                         realism=realism, scanner=scanner, odometry=odometry, battery=battery)
     on_tick = None
     if args.camera:
         camera = CameraPublisher(world, session, args, seed=args.seed)
@@ -121,6 +129,7 @@ def run_robot(args: argparse.Namespace) -> int:
     models = ("ideal sensor and actuation" if args.ideal else
               f"realistic: lidar driver {scanner.driver}, latency {realism.latency:g} s, "
               f"odometry scale error +-{odometry.wheel_scale_error:g}, slip {odometry.slip_noise:g}")
+    models += f"; battery {robot.battery.voltage():.2f} V, draining x{battery.drain:g}"
     print(f"virtual robot {name} in {world.name} at {robot.pose()}, speed x{args.speed}, {models}"
           f"{', camera on' if args.camera else ''}; ready", flush=True)
     try:

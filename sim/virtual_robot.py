@@ -27,6 +27,8 @@ odometry):
 * odometry: :class:`OdometryModel`: ``odom`` integrates the wheels' travel as the encoders report it, each
   wheel off by a per-robot scale error (its effective radius is not the nominal 0.033 m) and by slip noise, so
   it drifts from the truth; a reset puts it back on the truth.
+* battery: :mod:`sim.battery` (a Burger's 3S Li-Po draining with time and motor effort, ``drain`` times faster
+  than the real pack) on ``battery_state`` with every scan (5 Hz); a reset does not recharge it.
 
 Time: the simulation clock runs ``speed`` times faster than the wall clock (see :class:`SimClock`), so at
 ``--speed 1`` message stamps are ordinary epoch times. The command timeout and latency are simulated time too.
@@ -52,6 +54,7 @@ from domain.geometry import Obstacles, wrap_angle
 from domain.robot import clamp_twist
 from domain.world import World
 from sim import kinematics, lidar
+from sim.battery import Battery, BatteryModel
 from wire import codecs, keys
 from wire.subscriber import decode_json, subscribe
 
@@ -136,7 +139,8 @@ class VirtualRobot:
 
     def __init__(self, world: World, session, namespace: str = "", *, speed: float = 1.0, seed: int = 0,
                  realism: kinematics.Realism | None = None, scanner: lidar.LidarModel | None = None,
-                 odometry: OdometryModel | None = None, spawn: tuple[float, float, float] | None = None) -> None:
+                 odometry: OdometryModel | None = None, spawn: tuple[float, float, float] | None = None,
+                 battery: BatteryModel | None = None) -> None:
         self.world, self.ns = world, keys.check_namespace(namespace)
         self.session, self.clock = session, SimClock(speed)
         self.realism = kinematics.Realism.realistic() if realism is None else realism
@@ -150,6 +154,7 @@ class VirtualRobot:
         calibration = np.random.default_rng([seed, zlib.crc32(self.ns.encode())])
         self.wheel_scale = 1.0 + calibration.uniform(-1, 1, 2) * self.odometry.wheel_scale_error
         self.drive = kinematics.Drive(1, self.realism, dt=1.0 / ODOM_HZ)
+        self.battery = Battery(battery or BatteryModel())
         self.obstacles = Obstacles.of(world)
         self.spawn = spawn or (world.spawn.x, world.spawn.y, world.spawn.yaw)
         self.state = RobotState(*self.spawn)  # the truth
@@ -165,6 +170,7 @@ class VirtualRobot:
         self._pub_odom = session.declare_publisher(keys.odom(self.ns))
         self._pub_truth = session.declare_publisher(keys.sim_truth(self.ns))
         self._pub_event = session.declare_publisher(keys.sim_event(self.ns))
+        self._pub_battery = session.declare_publisher(keys.battery_state(self.ns))
         self._subs = [subscribe(session, keys.cmd_vel(self.ns), codecs.decode_twist, self._on_cmd)]
         self._reset_q = session.declare_queryable(keys.sim_reset(self.ns), self._on_reset)
         self._alive = session.liveliness().declare_token(keys.robot_alive(self.ns))
@@ -277,6 +283,7 @@ class VirtualRobot:
                 o = (RobotState(s.x, s.y, s.yaw, v, w) if self.odometry.is_ideal  # exact: the truth itself
                      else RobotState(*self._odometry((o.x, o.y, o.yaw), v, w, span)))
             self.state, self.odom = s, o
+            self.battery.step(dt, s.v, s.w, self.realism.wheel_separation)
             if not self._history or t > self._history[-1][0]:
                 self._history.append((t, s.x, s.y, s.yaw))
         if self._commanded and not fresh:
@@ -292,6 +299,13 @@ class VirtualRobot:
             s, o = self.state, self.odom
         self._pub_odom.put(codecs.encode_odom(o.x, o.y, o.yaw, o.v, o.w, t))
         self._pub_truth.put(codecs.encode_odom(s.x, s.y, s.yaw, s.v, s.w, t, frame_id="map"))
+
+    def publish_battery(self, t: float) -> None:
+        with self._lock:
+            b = self.battery
+            voltage, charge, current = b.voltage(), b.charge, b.current
+        self._pub_battery.put(codecs.encode_battery(voltage, t, percentage=charge, current=-current,
+                                                    design_capacity=b.model.capacity_ah))
 
     def beam_poses(self, t: float) -> np.ndarray:
         """True poses at each beam's measurement time for a scan ending at ``t``: (n_beams, 3), interpolated in
@@ -334,6 +348,7 @@ class VirtualRobot:
             self.publish_odom(t)
             if tick % per_scan == 0:
                 self.publish_scan(t)
+                self.publish_battery(t)
             if on_tick:
                 on_tick(t)
             tick += 1

@@ -226,3 +226,44 @@ def decode_compressed_image(payload: bytes) -> tuple[bytes, float, str]:
     """(image bytes, capture time, format)."""
     msg = decode(payload, COMPRESSED_IMAGE)
     return bytes(msg.data), seconds(msg.header.stamp), msg.format
+
+
+# --- sensor_msgs/BatteryState (battery_state) -------------------------------------------------------
+
+BATTERY_STATE = "sensor_msgs/msg/BatteryState"
+LIPO = 3  # BatteryState.POWER_SUPPLY_TECHNOLOGY_LIPO: the Burger's 3S pack
+
+
+@dataclass(frozen=True)
+class Battery:
+    voltage: float  # V
+    percentage: float | None  # 0..1; None: not measured (ROS: NaN)
+    current: float | None  # A, negative while discharging; None: not measured
+    t: float
+
+
+def encode_battery(voltage: float, t: float, *, percentage: float = math.nan, current: float = math.nan,
+                   cells: tuple[float, ...] = (), design_capacity: float = math.nan, frame_id: str = "") -> bytes:
+    """A BatteryState as ``turtlebot3_node`` fills it: voltage (and what else is measured; NaN where not),
+    discharging, a present Li-Po."""
+    msg = _t(BATTERY_STATE)(
+        header=header(t, frame_id), voltage=float(voltage), temperature=math.nan, current=float(current),
+        charge=math.nan, capacity=math.nan, design_capacity=float(design_capacity), percentage=float(percentage),
+        power_supply_status=2, power_supply_health=0, power_supply_technology=LIPO, present=True,
+        cell_voltage=np.asarray(cells, dtype=np.float32), cell_temperature=np.zeros(0, dtype=np.float32),
+        location="", serial_number="")
+    return encode(msg, BATTERY_STATE)
+
+
+def _measured(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def decode_battery(payload: bytes) -> Battery:
+    """The voltage (finite, >= 0: a battery that reads none is no reading) with percentage and current where
+    measured; NaN fields (unmeasured, as REP/BatteryState says) become None."""
+    msg = decode(payload, BATTERY_STATE)
+    voltage = float(msg.voltage)
+    if not (math.isfinite(voltage) and voltage >= 0):
+        raise DecodeError(f"{BATTERY_STATE}: voltage {voltage} is not a reading")
+    return Battery(voltage, _measured(msg.percentage), _measured(msg.current), seconds(msg.header.stamp))

@@ -20,6 +20,7 @@ ROS_TYPES = {
     "goal_pose": "geometry_msgs/msg/PoseStamped",
     "tracked_pose": "geometry_msgs/msg/PoseStamped",
     "camera/image_raw/compressed": "sensor_msgs/msg/CompressedImage",
+    "battery_state": "sensor_msgs/msg/BatteryState",
 }
 
 
@@ -56,6 +57,11 @@ def goal_pose(ns: str = "") -> str:
 def tracked_pose(ns: str = "") -> str:
     """The overhead tracker's pose of a robot (geometry_msgs/PoseStamped, stamp = capture time)."""
     return topic("tracked_pose", ns)
+
+
+def battery_state(ns: str = "") -> str:
+    """The robot's battery (sensor_msgs/BatteryState; ``turtlebot3_node`` publishes it as ``battery_state``)."""
+    return topic("battery_state", ns)
 
 
 def camera_image(camera: str = "") -> str:

@@ -10,6 +10,9 @@ The caps are the largest message a real sender could plausibly need, with room t
 * ``LaserScan``: :data:`MAX_SCAN_BEAMS` ranges and as many intensities. The Burger's LDS-01 has 360 beams;
   Hokuyo UTM-30LX/UST-20LX and SICK LMS1xx publish 1081, an RPLIDAR S2/S3 about 3,200 per turn at 10 Hz,
   pointcloud_to_laserscan from a 2,048-column lidar 2,048; 8,192 covers these with room (66 KB).
+* ``BatteryState``: fixed but for the header's frame id, :data:`MAX_BATTERY_CELLS` cell voltages and as many cell
+  temperatures (the Burger's pack has 3 cells; a 16S pack 16), and ``location`` and ``serial_number`` of
+  :data:`MAX_BATTERY_TEXT` bytes each.
 * ``CompressedImage``: :data:`MAX_IMAGE_BYTES` of image data (a 1280x720 JPEG of the arena is ~100-300 KB;
   4K at high quality a few MB).
 * the project's JSON (statuses, events, commands under ``arena/``): :data:`MAX_JSON_BYTES`, nested at most
@@ -31,6 +34,8 @@ MAX_FRAME_ID = 256  # bytes of a header's frame_id
 MAX_SCAN_BEAMS = 8192  # ranges in one LaserScan
 MAX_IMAGE_BYTES = 8 << 20  # bytes of one compressed camera frame
 MAX_FORMAT = 32  # bytes of a CompressedImage's format ("jpeg", "rgb8; jpeg compressed bgr8")
+MAX_BATTERY_CELLS = 64  # cell voltages (and cell temperatures) in one BatteryState
+MAX_BATTERY_TEXT = 256  # bytes of a BatteryState's location and of its serial number
 MAX_JSON_BYTES = 64 << 10  # bytes of one JSON status, event or command (the agent's status is ~0.5 KB)
 MAX_JSON_DEPTH = 32  # nesting of JSON arrays and objects
 DEFAULT_BYTES = 1 << 20  # a key of no known message type
@@ -42,6 +47,7 @@ MAX_BYTES = {
     "geometry_msgs/msg/PoseStamped": 76 + MAX_FRAME_ID + _PAD,
     "nav_msgs/msg/Odometry": 708 + 2 * MAX_FRAME_ID + _PAD,
     "sensor_msgs/msg/LaserScan": 56 + MAX_FRAME_ID + 2 * 4 * MAX_SCAN_BEAMS + _PAD,
+    "sensor_msgs/msg/BatteryState": 73 + MAX_FRAME_ID + 2 * 4 * MAX_BATTERY_CELLS + 2 * MAX_BATTERY_TEXT + _PAD,
     "sensor_msgs/msg/CompressedImage": 32 + MAX_FRAME_ID + MAX_FORMAT + MAX_IMAGE_BYTES + _PAD,
 }
 

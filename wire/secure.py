@@ -18,7 +18,8 @@ import secrets
 from pathlib import Path
 
 # The role of each ``arena`` command that joins the network; any other command (health, ...) only reads.
-COMMAND_ROLES = {"sim": "robot", "agent": "agent", "tracker": "tracker", "serve": "evaluation"}
+# ``arena stop`` stands in for the service when it is unreachable (zero Twists, the agent's stop).
+COMMAND_ROLES = {"sim": "robot", "agent": "agent", "tracker": "tracker", "serve": "evaluation", "stop": "evaluation"}
 ROLES = ("agent", "tracker", "robot", "evaluation", "viewer")
 CREDENTIALS = "credentials.txt"
 
@@ -45,6 +46,9 @@ ACCESS_CONTROL = {
                  ("declare_queryable",)),
         _publish("run-trials", ["**/goal_pose", "arena/eval/**", "arena/*/agent/control", "arena/*/sim/reset"],
                  ("query",)),
+        # The emergency stop's zero Twists (evaluation.estop): Zenoh cannot check a payload, so the service is
+        # trusted to send only zeros, as it is trusted with the goals.
+        _publish("stop-robots", ["**/cmd_vel"]),
     ],
     "subjects": [
         {"id": "agents", "usernames": ["agent"]},
@@ -58,7 +62,7 @@ ACCESS_CONTROL = {
         {"rules": ["command-robots"], "subjects": ["agents"]},
         {"rules": ["publish-poses"], "subjects": ["trackers"]},
         {"rules": ["publish-sensors"], "subjects": ["robots"]},
-        {"rules": ["run-trials"], "subjects": ["evaluation"]},
+        {"rules": ["run-trials", "stop-robots"], "subjects": ["evaluation"]},
     ],
 }
 

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 from fastapi.responses import HTMLResponse, PlainTextResponse
 
-from evaluation import stats, table_export
+from evaluation import battery_stats, stats, table_export
 from evaluation.api.deps import READ, StoreDep, errors
 from evaluation.api.query import EventQuery, PlanQuery, ResultFilter
 from evaluation.exports import Export, trials_csv
@@ -35,6 +35,13 @@ def _stats(store: Store, where: ResultFilter) -> stats.Stats:
 def get_stats(store: StoreDep, where: Filter) -> stats.Stats:
     """Per world x algorithm: Table I columns, Wilson interval, SPL, path length; Fisher DQN vs DDQN."""
     return _stats(store, where)
+
+
+@router.get("/stats/battery", dependencies=READ, responses=READ_ERRORS)
+def get_battery_stats(store: StoreDep, where: Filter) -> battery_stats.BatteryStats:
+    """Success and episode time against the battery voltage each trial started at: one point per counted trial,
+    and per algorithm 0.2 V bins with their success rate (Wilson 95 %) and mean episode time of successes."""
+    return battery_stats.compute(store.list_trials(**where.model_dump(), state="finished"))
 
 
 @router.get("/stats/plan", dependencies=READ, responses=READ_ERRORS)

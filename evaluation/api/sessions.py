@@ -1,4 +1,5 @@
-"""Sessions: create, list, read; start their next planned trial; confirm the robot is back at the start."""
+"""Sessions: create, list, read; start their next planned trial; confirm the robot is back at the start;
+resume a paused one."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from fastapi import APIRouter, Body, HTTPException, Query, status
 from evaluation.api.deps import READ, READ_NO_QUERY, WRITE, OptionalRunnerDep, RunnerDep, SessionId, SettingsDep, StoreDep, errors
 from evaluation.api.query import Page, SessionQuery
 from evaluation.schemas import EventOut, OperatorAction, SessionCreate, SessionOut, Slot, TrialOut, TrialStart
+from evaluation.store import paused_refusal
 from evaluation.worlds import resolve_plan
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
@@ -55,6 +57,9 @@ def start_trial(session_id: SessionId, store: StoreDep, runner: RunnerDep,
                 start: Annotated[TrialStart | None, Body()] = None) -> TrialOut:
     """Start a planned trial (default: the session's next slot) on the runner: publishes the goal."""
     session = store.get_session(session_id)
+    if session.paused is not None:
+        raise HTTPException(status.HTTP_409_CONFLICT,
+                            detail=paused_refusal(session_id, session.paused.reason, session.paused.by))
     start = start or TrialStart()
     if (start.goal_index is None) != (start.repetition is None):
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail="give both goal_index and repetition, or neither")
@@ -81,3 +86,16 @@ def confirm_at_start(session_id: SessionId, action: OperatorAction, store: Store
     if runner is not None:
         runner.confirm_at_start(session, action.operator)
     return store.add_event("robot_at_start", action.operator, session_id=session_id, detail={"note": action.note})
+
+
+@router.post("/{session_id}/resume", dependencies=WRITE, responses=errors(401, 404, 409, 422))
+def resume_session(session_id: SessionId, action: OperatorAction, store: StoreDep,
+                   runner: OptionalRunnerDep) -> SessionOut:
+    """Lift a session's pause (after an emergency stop or a low battery): trials may start again. Refused (409)
+    when it is not paused, or while its robot's battery is still under the pause voltage."""
+    session = store.get_session(session_id)
+    if session.paused is None:
+        raise HTTPException(status.HTTP_409_CONFLICT, detail=f"session {session_id} is not paused")
+    if runner is None:
+        return store.resume_session(session_id, action.operator, action.note)
+    return runner.resume_session(session, action.operator, action.note)
