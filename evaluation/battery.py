@@ -66,7 +66,7 @@ class BatteryWatch:
         if self.readings and battery.t < self.readings[-1][0]:  # a restarted robot's clock, or out of order
             self.readings.clear()
         self.readings.append((battery.t, battery.voltage))
-        while battery.t - self.readings[0][0] > self.rules.window:
+        while battery.t - self.readings[0][0] > self.rules.window + 1e-6:  # stamps are float seconds
             self.readings.popleft()
         before = self.level
         self.level = _level(before, self.mean, self.rules)

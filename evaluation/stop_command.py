@@ -31,6 +31,8 @@ DISCOVER_FOR = 1.0  # s to wait for the robots' liveliness tokens
 
 
 def _token(args: argparse.Namespace) -> str:
+    """The API token, or "" (said on stderr) when it cannot be read: the stop still goes out, and a service that
+    refuses it answers 401, while an unreachable one is bypassed."""
     from evaluation.auth import TokenFileError, read_token
     from evaluation.settings import Settings
 
@@ -38,7 +40,8 @@ def _token(args: argparse.Namespace) -> str:
     try:
         return read_token(path)
     except TokenFileError as exc:
-        raise ValueError(f"{exc} (give --token-file, or --data-dir of the service)") from None
+        print(f"arena stop: {exc} (give --token-file, or --data-dir of the service)", file=sys.stderr)
+        return ""
 
 
 def robots_alive(session, timeout: float = DISCOVER_FOR) -> list[str]:

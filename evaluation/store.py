@@ -159,7 +159,7 @@ class Store:
             rows = [r for r in db.scalars(query.with_for_update()) if session_out(r, r.trials).next_slot is not None]
             for row in rows:
                 row.paused_reason, row.paused_at, row.paused_by = reason, now(), actor or "anonymous"
-                self._log(db, "session_paused", actor, row.id, reason=reason, **(detail or {}))
+                self._log(db, "session_paused", actor, row.id, **{**(detail or {}), "cause": reason})
             return [row.id for row in rows]
 
     def resume_session(self, session_id: int, actor: str, note: str = "") -> SessionOut:
@@ -168,7 +168,7 @@ class Store:
             row = self._session(db, session_id)
             if row.paused_reason is None:
                 raise Conflict(f"session {session_id} is not paused")
-            self._log(db, "session_resumed", actor, session_id, paused_reason=row.paused_reason,
+            self._log(db, "session_resumed", actor, session_id, cause=row.paused_reason,
                       paused_by=row.paused_by, note=note)
             row.paused_reason = row.paused_at = row.paused_by = None
             return session_out(row, row.trials)

@@ -68,6 +68,24 @@ def test_only_the_agent_identity_can_command_the_robot(router):
             s.close()
 
 
+def test_the_evaluation_identity_may_send_the_emergency_stop_zero_twist(router):
+    """The service stops a robot whose agent hangs by publishing zero Twists itself (evaluation/estop.py)."""
+    robot, evaluation, tracker = _client("robot", router), _client("evaluation", router), _client("tracker", router)
+    try:
+        inbox: queue.Queue = queue.Queue()
+        subscribe(robot, keys.cmd_vel("tb3_1"), codecs.decode_twist, lambda k, v: inbox.put(v))
+        time.sleep(0.3)
+        stop = codecs.encode_twist(0.0, 0.0)
+        assert _received(evaluation.declare_publisher(keys.cmd_vel("tb3_1")), inbox, stop), "the e-stop must get through"
+        while not inbox.empty():
+            inbox.get_nowait()
+        assert not _received(tracker.declare_publisher(keys.cmd_vel("tb3_1")), inbox, stop, tries=8), \
+            "no other role reaches cmd_vel"
+    finally:
+        for s in (robot, evaluation, tracker):
+            s.close()
+
+
 def test_wrong_password_is_refused(router, tmp_path, monkeypatch):
     monkeypatch.setenv("ARENA_ZENOH_CONNECT_TIMEOUT", "2")
     bad = tmp_path / "client-bad.json5"

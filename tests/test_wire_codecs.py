@@ -120,3 +120,22 @@ def test_wrong_type_is_rejected():
 def test_non_finite_twist_is_rejected():
     with pytest.raises(DecodeError):
         codecs.decode_twist(codecs.encode_twist(float("nan"), 0.0))
+
+
+def test_battery_state_bytes_decode_independently_and_unmeasured_fields_are_none():
+    data = codecs.encode_battery(11.5, 7.25, percentage=0.4, current=-0.8, cells=(3.85, 3.83, 3.82), frame_id="base")
+    r = CdrReader(data)
+    assert r.header() == (7.25, "base")
+    voltage, temperature, current = (r.read("f", 4) for _ in range(3))
+    assert voltage == pytest.approx(11.5) and math.isnan(temperature) and current == pytest.approx(-0.8)
+    back = codecs.decode_battery(data)
+    assert (back.voltage, back.percentage, back.current, back.t) == (pytest.approx(11.5), pytest.approx(0.4),
+                                                                      pytest.approx(-0.8), 7.25)
+    bare = codecs.decode_battery(codecs.encode_battery(12.1, 1.0))  # only the voltage measured
+    assert bare.percentage is None and bare.current is None
+
+
+@pytest.mark.parametrize("voltage", [math.nan, -1.0, math.inf])
+def test_a_battery_state_without_a_voltage_reading_is_rejected(voltage):
+    with pytest.raises(DecodeError, match="not a reading"):
+        codecs.decode_battery(codecs.encode_battery(voltage, 1.0))

@@ -41,6 +41,18 @@ def _scan(beams: int, intensities: int = 0, frame_id: str = "base_scan") -> byte
     return codecs.encode(msg, codecs.LASER_SCAN)
 
 
+def _battery() -> bytes:
+    """The largest BatteryState: every cell voltage and temperature, the longest texts."""
+    t = codecs.typestore().types
+    cells = np.full(limits.MAX_BATTERY_CELLS, 3.8, np.float32)
+    text = "s" * limits.MAX_BATTERY_TEXT
+    msg = t[codecs.BATTERY_STATE](
+        header=codecs.header(T, FRAME), voltage=11.4, temperature=30.0, current=-1.0, charge=1.0, capacity=1.8,
+        design_capacity=1.8, percentage=0.5, power_supply_status=2, power_supply_health=1, power_supply_technology=3,
+        present=True, cell_voltage=cells, cell_temperature=cells.copy(), location=text, serial_number=text)
+    return codecs.encode(msg, codecs.BATTERY_STATE)
+
+
 def _nested(depth: int) -> bytes:
     return ('{"state": "driving", "x": ' + "[" * depth + "]" * depth + "}").encode()
 
@@ -51,6 +63,7 @@ def test_the_largest_real_message_of_each_type_fits_its_cap_and_more_is_refused(
         codecs.POSE_STAMPED: codecs.encode_pose_stamped(1.0, 2.0, 0.5, T, FRAME),
         codecs.ODOMETRY: codecs.encode_odom(1.0, 2.0, 0.5, 0.1, 0.2, T, FRAME, FRAME),
         codecs.LASER_SCAN: _scan(limits.MAX_SCAN_BEAMS, limits.MAX_SCAN_BEAMS, FRAME),
+        codecs.BATTERY_STATE: _battery(),
         codecs.COMPRESSED_IMAGE: codecs.encode_compressed_image(bytes(limits.MAX_IMAGE_BYTES), T, "j" * limits.MAX_FORMAT,
                                                                   FRAME),
     }
@@ -94,6 +107,7 @@ def test_caps_follow_the_key_a_subscriber_declares():
     assert limits.max_payload(keys.cmd_vel()) == limits.MAX_BYTES[codecs.TWIST]
     assert limits.max_payload(keys.camera_image()) == limits.MAX_BYTES[codecs.COMPRESSED_IMAGE]
     assert limits.max_payload(keys.sim_truth("tb3_1")) == limits.MAX_BYTES[codecs.ODOMETRY]
+    assert limits.max_payload("**/battery_state") == limits.MAX_BYTES[codecs.BATTERY_STATE]
     assert limits.max_payload("arena/**/agent/status") == limits.max_payload(keys.agent_control()) == limits.MAX_JSON_BYTES
     assert limits.max_payload("elsewhere/thing") == limits.DEFAULT_BYTES
 
