@@ -345,7 +345,7 @@ class Runner:
         seconds, its agent told to stop, its running trial aborted (reason ``emergency_stop``) and its
         sessions paused until an operator resumes them."""
         targets = ([keys.check_namespace(namespace)] if namespace is not None else
-                   sorted(set(self._robots) | self.namespaces.configured | self.store.session_namespaces()))
+                   sorted(set(self._robots) | set(self.config.robots) | self.store.session_namespaces()))
         self.estop.hold(targets)  # first: nothing below may delay the zero Twists
         with self._cond:
             self.pauses.stopped(targets)
