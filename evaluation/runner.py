@@ -344,8 +344,12 @@ class Runner:
         """Zero velocity to the robot (None: every robot the service knows) at once and for ``estop_hold``
         seconds, its agent told to stop, its running trial aborted (reason ``emergency_stop``) and its
         sessions paused until an operator resumes them."""
-        targets = ([keys.check_namespace(namespace)] if namespace is not None else
-                   sorted(set(self._robots) | set(self.config.robots) | self.store.session_namespaces()))
+        if namespace is not None:
+            targets = [keys.check_namespace(namespace)]
+        else:  # every robot heard, configured or named by a session
+            stored = self.store.session_namespaces()
+            with self._cond:
+                targets = sorted(set(self._robots) | set(self.config.robots) | stored)
         self.estop.hold(targets)  # first: nothing below may delay the zero Twists
         with self._cond:
             self.pauses.stopped(targets)

@@ -57,6 +57,43 @@ export function renderSuccessChart(container, stats) {
     xaxis: { title: { text: "world" } } }), CONFIG);
 }
 
+const OUTCOME_SYMBOLS = { success: "circle", collision: "x", timeout: "triangle-up" };
+
+/** Episode time of each counted trial against the battery voltage it started at (marker: outcome), and per
+ * algorithm the success rate of each 0.2 V bin (right axis). */
+export function renderBatteryChart(container, data) {
+  const P = plotly(container);
+  if (!P) return;
+  if (!data.points.length) {
+    const none = data.without_battery ? ` (${data.without_battery} without a battery reading)` : "";
+    return message(P, container, `No finished trial with a battery reading in this scope yet${none}.`);
+  }
+  const algorithms = [...new Set(data.points.map((p) => p.algorithm))].sort();
+  const traces = algorithms.flatMap((algorithm, i) => {
+    const colour = colourOf(algorithm, i);
+    const points = data.points.filter((p) => p.algorithm === algorithm);
+    const bins = data.bins.filter((b) => b.algorithm === algorithm);
+    return [
+      { type: "scatter", mode: "markers", name: `${algorithm.toUpperCase()} trials`, x: points.map((p) => p.battery_start),
+        y: points.map((p) => p.episode_time), marker: { color: colour, size: 10,
+          symbol: points.map((p) => OUTCOME_SYMBOLS[p.outcome] || "circle") },
+        customdata: points.map((p) => [p.trial_id, p.outcome]),
+        hovertemplate: "trial #%{customdata[0]} (%{customdata[1]}): %{x:.2f} V, %{y:.1f} s<extra></extra>" },
+      { type: "scatter", mode: "lines+markers", name: `${algorithm.toUpperCase()} success rate`, yaxis: "y2",
+        x: bins.map((b) => (b.low + b.high) / 2), y: bins.map((b) => 100 * b.success_rate),
+        line: { color: colour, width: 3, dash: "dot" }, customdata: bins.map((b) => [b.successes, b.trials, b.low, b.high]),
+        hovertemplate: "%{customdata[2]:.1f}-%{customdata[3]:.1f} V: %{y:.0f} % (%{customdata[0]} of %{customdata[1]})<extra></extra>" },
+    ];
+  });
+  prepare(container);
+  P.react(container, traces, layout({
+    xaxis: { title: { text: "battery at the start (V)" } },
+    yaxis: { title: { text: "episode time (s)" }, rangemode: "tozero" },
+    yaxis2: { title: { text: "success rate (%)" }, overlaying: "y", side: "right", range: [0, 105] },
+    margin: { l: 70, r: 70, t: 30, b: 60 },
+  }), CONFIG);
+}
+
 /** Mean over the last ``window`` values at each point (shorter at the start). */
 export function rollingMean(values, span) {
   const out = [];

@@ -27,6 +27,7 @@ class RobotTrack {
     this.scan = null;
     this.lostReason = null; // set by the service (e.g. the tracker lost the marker)
     this.agent = null;
+    this.battery = null; // the latest battery_state summary: {voltage, mean, level, ...}
   }
 
   addPose(pose, now) {
@@ -101,6 +102,17 @@ export class LiveArena {
     this.robot(ns).agent = status;
   }
 
+  battery(ns, status) {
+    this.robot(ns).battery = status;
+    const item = this.items.get(ns);
+    if (!item) return;
+    const node = item.querySelector(".battery");
+    const text = `battery ${num(status.mean)} V${status.level === "ok" ? "" : status.level === "warn" ? " (low)" : " (too low: paused)"}`;
+    Object.assign(item.dataset, { battery: num(status.mean), batteryLevel: status.level });
+    node.dataset.level = status.level;
+    if (node.textContent !== text) node.textContent = text;
+  }
+
   goal(ns, goal) {
     if (goal) this.goals.set(ns, goal);
     else this.goals.delete(ns);
@@ -113,7 +125,7 @@ export class LiveArena {
   renderList() {
     replaceChildren(this.list, [...this.robots.keys()].map((ns) => {
       const item = el("li", { dataset: { ns, state: "lost" } }, el("span", { class: "name", text: ns || "/" }),
-        el("span", { class: "where", text: "no pose yet" }));
+        el("span", { class: "battery", text: "" }), el("span", { class: "where", text: "no pose yet" }));
       this.items.set(ns, item);
       return item;
     }));

@@ -3,6 +3,7 @@
 
 import { credentials, get, worldGeometry } from "./api.js";
 import { $, el, replaceChildren, say } from "./dom.js";
+import { setupEmergencyStop } from "./estop.js";
 import { LiveArena } from "./live.js";
 import { ResultsView } from "./results.js";
 import { SessionForm } from "./sessionform.js";
@@ -133,11 +134,14 @@ class Dashboard {
       this.arena.lost(ns, data.status?.state === "lost" ? "the tracker lost it" : null);
     } else if (type === "agent") {
       this.arena.agent(ns, data);
+    } else if (type === "battery") {
+      this.arena.battery(ns, data);
     }
   }
 }
 
 const dashboard = new Dashboard();
+setupEmergencyStop(() => dashboard.trials.loadSessions().catch(() => {}));
 setupCredentials(() => {
   dashboard.load();
   dashboard.stream?.reconnect();

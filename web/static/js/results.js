@@ -2,7 +2,7 @@
 // one session or across sessions, plus each trial's downloads (CSV, JSON, MCAP).
 
 import { credentials, download, get, query } from "./api.js";
-import { renderSuccessChart, renderTrainingChart } from "./charts.js";
+import { renderBatteryChart, renderSuccessChart, renderTrainingChart } from "./charts.js";
 import { $, duration, el, num, outcomeBadge, replaceChildren, say, sessionLabel } from "./dom.js";
 import { renderTable1 } from "./table1.js";
 import { renderTrajectories } from "./trajectories.js";
@@ -59,9 +59,11 @@ export class ResultsView {
     const sessionId = this.scope.value;
     const q = query({ session_id: sessionId });
     try {
-      const [stats, trials] = await Promise.all([get(`/api/stats${q}`), get(`/api/trials${q}`)]);
+      const [stats, trials, battery] = await Promise.all([get(`/api/stats${q}`), get(`/api/trials${q}`),
+        get(`/api/stats/battery${q}`)]);
       renderTable1($("#table1-container"), stats, (p1, p2) => get(`/api/stats/plan${query({ p1, p2 })}`));
       renderSuccessChart($("#success-chart"), stats);
+      renderBatteryChart($("#battery-chart"), battery);
       this.renderExports(q);
       this.renderTrials(trials);
       await renderTrajectories($("#trajectory-maps"), trials);

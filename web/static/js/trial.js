@@ -7,6 +7,7 @@ import { askOverride, confirmAction } from "./dialogs.js";
 import { $, duration, el, localTime, num, outcomeBadge, replaceChildren, say, sessionLabel } from "./dom.js";
 
 const POLL_MS = 2000;
+const PAUSE_REASONS = { emergency_stop: "after an emergency stop", battery_low: "because the robot's battery is low" };
 
 export class TrialPanel {
   constructor({ onSession, onChange }) {
@@ -23,6 +24,7 @@ export class TrialPanel {
     $("#start-trial").addEventListener("click", () => this.start());
     $("#abort-trial").addEventListener("click", () => this.abort());
     $("#confirm-start").addEventListener("click", () => this.confirmAtStart());
+    $("#resume-session").addEventListener("click", () => this.resume());
     setInterval(() => this.tick(), 100);
     setInterval(() => { if (this.running()) this.refresh(); }, POLL_MS);
   }
@@ -114,7 +116,14 @@ export class TrialPanel {
     outcome.textContent = trial ? (trial.outcome ?? "running") : "–";
     outcome.dataset.outcome = trial ? (trial.outcome ?? "running") : "";
     $("#now-trial").textContent = trial ? `#${trial.id}` : "–";
-    $("#start-trial").disabled = !s || !s.next_slot || Boolean(this.running());
+    const paused = s?.paused || null;
+    $("#session-paused").hidden = !paused;
+    if (paused) {
+      const why = PAUSE_REASONS[paused.reason] || paused.reason;
+      $("#session-paused-text").textContent = `Paused ${why} (by ${paused.by || "?"}, ${localTime(paused.at)}). ` +
+        "No trial starts until you resume the session.";
+    }
+    $("#start-trial").disabled = !s || !s.next_slot || Boolean(this.running()) || Boolean(paused);
     $("#abort-trial").disabled = !this.running();
     $("#confirm-start").disabled = !s;
     this.renderTrials();
@@ -170,6 +179,12 @@ export class TrialPanel {
     const trial = this.running();
     if (trial) await this.act("Abort", () => post(`/api/trials/${trial.id}/abort`,
       { operator: credentials.operator, reason: "aborted from the dashboard" }));
+  }
+
+  async resume() {
+    const s = this.session;
+    if (!s?.paused) return;
+    await this.act("Resume session", () => post(`/api/sessions/${s.id}/resume`, { operator: credentials.operator }));
   }
 
   async confirmAtStart() {
