@@ -192,7 +192,7 @@ def test_arena_stop_goes_through_the_service_and_straight_to_the_robot_when_the_
     try:
         commands: queue.Queue = queue.Queue()
         subscribe(watcher, keys.cmd_vel(NS), codecs.decode_twist, lambda k, t: commands.put(t))
-        time.sleep(0.5)
+        time.sleep(2.5)  # past the service's own 2 s hold of zero Twists
         _drain(commands)
         down = f"http://127.0.0.1:{free_port()}"
         direct = _arena_stop("--namespace", NS, "--url", down, "--data-dir", str(pipe.data_dir))

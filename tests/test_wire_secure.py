@@ -84,7 +84,7 @@ def test_the_access_control_is_the_deploy_routers():
 @pytest.mark.parametrize(("command", "role"), [
     (["sim", "robot"], "robot"), (["sim", "camera", "--robot", "0=tb3_1"], "robot"),
     (["agent", "run", "--model", "m"], "agent"), (["tracker", "run", "--world", "stage1", "--camera", "c.yaml"], "tracker"),
-    (["serve"], "evaluation"), (["health", "--liveliness", "arena/tb3_1/agent/alive"], "viewer")], ids=lambda v: str(v))
+    (["serve"], "evaluation"), (["stop", "--namespace", "tb3_1"], "evaluation"), (["health", "--liveliness", "arena/tb3_1/agent/alive"], "viewer")], ids=lambda v: str(v))
 def test_each_part_joins_as_its_commands_role(command, role, tmp_path):
     opts = zenoh_options(build_parser().parse_args([*command, "--secure", "--secure-dir", str(tmp_path)]))
     assert (opts.secure, opts.role) == (str(tmp_path), role)
@@ -192,7 +192,7 @@ def test_only_the_agent_drives_and_only_the_service_sets_goals_and_resets(networ
         wait_until(lambda: truth.latest, 15, "the robot's truth to reach the service")
         go = codecs.encode_twist(0.2, 1.0)
         assert truth.moved_while(outsider, keys.cmd_vel(NS), go) < 1e-3, "an outsider moved the robot"
-        for intruder in (viewer, tracker, service):
+        for intruder in (viewer, tracker):  # the service may: its emergency stop's zero Twists (evaluation/estop.py)
             assert truth.moved_while(intruder, keys.cmd_vel(NS), go) < 1e-3, "another role moved the robot"
         assert truth.moved_while(agent, keys.cmd_vel(NS), go) > 0.05, "the agent's role must drive"
         truth.moved_while(agent, keys.cmd_vel(NS), codecs.encode_twist(0.0, 0.0), seconds=0.5)
