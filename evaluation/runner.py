@@ -213,23 +213,29 @@ class Runner:
             crossed, status = self.batteries.update(ns, battery)
             self.hub.battery(ns, status)
             session_id = robot.watch.trial.session_id if robot.watch is not None else None
+            volts = self.batteries.voltage(ns)
         if crossed in ("warn", "pause"):
             try:
-                self._pool.submit(self._battery_low, ns, crossed, status, session_id)
+                self._pool.submit(self._battery_low, ns, crossed, volts, session_id)
             except RuntimeError:  # the runner closed meanwhile
                 pass
 
-    def _battery_low(self, ns: str, level: str, status: dict, session_id: int | None) -> None:
-        """Log the warning, or pause the robot's sessions (the running trial finishes; none starts after it)."""
-        detail = {"namespace": ns, "voltage": status["mean"], "warn_voltage": status["warn_voltage"],
-                  "pause_voltage": status["pause_voltage"]}
+    def _battery_low(self, ns: str, level: str, volts: float, session_id: int | None) -> None:
+        """Log the warning (in the running trial's session, else the robot's newest unfinished one), or pause the
+        robot's sessions (the running trial finishes; none starts after it)."""
+        rules = self.config.battery
+        detail = {"namespace": ns, "voltage": round(volts, 3), "warn_voltage": rules.warn_voltage,
+                  "pause_voltage": rules.pause_voltage}
         if level == "warn":
-            log.warning("robot '%s': battery at %.2f V, under %.2f V", ns or "/", status["mean"], status["warn_voltage"])
+            log.warning("robot '%s': battery at %.3f V, under %g V", ns or "/", volts, rules.warn_voltage)
+            if session_id is None:
+                open_ = [s.id for s in self.store.list_sessions() if s.robot_namespace == ns and s.next_slot]
+                session_id = open_[-1] if open_ else None
             self.store.add_event("battery_warning", "runner", session_id=session_id, detail=detail)
         else:
             paused = self.pauses.pause([ns], BATTERY_LOW, "runner", detail)
-            log.warning("robot '%s': battery at %.2f V, under %.2f V: sessions %s paused", ns or "/", status["mean"],
-                        status["pause_voltage"], paused)
+            log.warning("robot '%s': battery at %.3f V, under %g V: sessions %s paused", ns or "/", volts,
+                        rules.pause_voltage, paused)
 
     def _watch_poses(self) -> None:
         """Interrupt trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds)."""

@@ -76,16 +76,17 @@ def _stopped_after(inbox: queue.Queue, t0: float, timeout: float = 3.0) -> float
 
 
 def test_a_draining_battery_warns_then_pauses_the_session_and_each_trial_keeps_its_voltages(pipe):
-    """The virtual pack starts at 60 % (11.56 V at rest) and drains 200 times faster than a real one: driving
+    """The virtual pack starts at 62 % (11.61 V at rest) and drains 200 times faster than a real one: driving
     takes it under 11.5 V (warning) and then under 11.2 V (pause) within the first trials."""
     model = shipped_model("ddqn_stage1")
     pipe.start_service(pose="odom", extra=["--trial-timeout", "30"])
-    _robot(pipe, "--battery-drain", "200", "--battery-charge", "0.6")
     pipe.start_agent(model, pose="odom")
     session = _session(pipe, trials_per_goal=4)
+    _robot(pipe, "--battery-drain", "200", "--battery-charge", "0.62")  # last: its battery drains from now on
     start_next_trial(pipe, session["id"])
-    wait_until(lambda: _events(pipe, session["id"], "battery_warning"), 60, "the battery warning", period=0.2,
-               check=pipe.check_alive)
+    warned = wait_until(lambda: [e for e in pipe.api.get("/api/events") if e["kind"] == "battery_warning"], 60,
+                        "the battery warning", period=0.2, check=pipe.check_alive)
+    assert warned[0]["detail"]["namespace"] == NS and warned[0]["detail"]["voltage"] < 11.5
     paused = wait_until(lambda: pipe.api.get(f"/api/sessions/{session['id']}")["paused"], 60, "the battery pause",
                         period=0.2, check=pipe.check_alive)
     assert paused["reason"] == "battery_low" and paused["by"] == "runner"
