@@ -202,6 +202,8 @@ def test_arena_stop_goes_through_the_service_and_straight_to_the_robot_when_the_
         assert f"published zero velocity directly on {keys.cmd_vel(NS)}" in direct.stdout and "NOT recorded" in direct.stdout
         zeros = [t for t in _drain(commands) if t == (0.0, 0.0)]
         assert len(zeros) >= 20, f"expected the 2 s hold at 20 Hz, got {len(zeros)} zero Twists"
+        every = _arena_stop("--url", down, "--data-dir", str(pipe.data_dir))  # no namespace: the robots alive
+        assert every.returncode == 1 and f"directly on {keys.cmd_vel(NS)} " in every.stdout, every.stdout
         refused = _arena_stop("--namespace", NS, "--url", down, "--data-dir", str(pipe.data_dir), "--no-direct")
         assert refused.returncode == 2 and "unreachable" in refused.stderr
     finally:
