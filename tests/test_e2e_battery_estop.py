@@ -127,6 +127,8 @@ def test_emergency_stop_halts_the_robot_within_half_a_second_with_the_agent_sigs
     stopped_agent = False
     try:
         truth = _truth(watcher)
+        commands: queue.Queue = queue.Queue()  # (receive time, v, w) on the robot's cmd_vel
+        subscribe(watcher, keys.cmd_vel(NS), codecs.decode_twist, lambda k, c: commands.put((time.monotonic(), *c)))
         session = _session(pipe, goals=[(1.5, 0.0)], trials_per_goal=2)  # straight ahead of the spawn
         trial = start_next_trial(pipe, session["id"])
         wait_until(lambda: any(abs(v) > 0.1 for _, v, _ in _drain(truth)), 10, "the robot to drive", period=0.05)
@@ -134,10 +136,16 @@ def test_emergency_stop_halts_the_robot_within_half_a_second_with_the_agent_sigs
         os.kill(agent.proc.pid, signal.SIGSTOP)
         stopped_agent = True
         _drain(truth)
+        _drain(commands)
         asked = time.monotonic()
         out = pipe.api.post("/api/stop", {"namespace": NS, "operator": "tester", "reason": "test"})
         took = _stopped_after(truth, asked)
-        print(f"emergency stop: robot at rest {took:.3f} s after the request (agent SIGSTOPped)")
+        # the agent is stopped: the zero Twists on cmd_vel are the service's own, long before the robot's
+        # 0.5 s motor timeout would have stopped it
+        zero_at = min(t for t, v, w in _drain(commands) if t >= asked and (v, w) == (0.0, 0.0)) - asked
+        print(f"emergency stop: first zero Twist {zero_at:.3f} s, robot at rest {took:.3f} s after the request "
+              "(agent SIGSTOPped)")
+        assert zero_at <= 0.1
         assert took <= 0.5
         assert out["namespaces"] == [NS] and out["trials_aborted"] == [trial["id"]]
         assert out["sessions_paused"] == [session["id"]]
