@@ -5,7 +5,7 @@ Subscribes ``scan``, the pose (``tracked_pose`` from the overhead tracker, or ``
 Burger's limits (:func:`domain.robot.clamp_twist`) whatever the model's actions ask. A watchdog tick
 (10 Hz) re-decides when scans stop coming, so the robot is told to stop within about ``max_age`` + 0.1 s of
 its last fresh input. A process that did not run for longer than ``max_age`` (SIGSTOP and SIGCONT, swapping:
-its heartbeat, refreshed by the watchdog and every command, is that old) drops its goal before it acts on
+its heartbeat thread, beating every 0.1 s, finds its last beat that old) drops its goal before it acts on
 anything that queued up meanwhile (:meth:`agent.live.LivePolicy.on_stall`), so a woken agent never drives on
 stale scans or past an emergency stop still in its queue. It holds a liveliness token
 (``arena/NS/agent/alive``) and publishes a JSON status on
@@ -30,6 +30,7 @@ from wire.subscriber import MALFORMED, decode_json, subscribe
 log = logging.getLogger(__name__)
 
 WATCHDOG_PERIOD = 0.1  # s
+HEARTBEAT_PERIOD = 0.1  # s
 STATUS_PERIOD = 0.5    # s
 
 
@@ -46,7 +47,8 @@ class AgentNode:
         self.latency_ms: float | None = None
         self.commands = 0
         self.stalls = 0
-        self._beat = time.monotonic()  # when this process last ran its watchdog or a command (under _lock)
+        self._beat = time.monotonic()  # when the heartbeat thread or a command last ran (under _lock)
+        self._closing = threading.Event()
         self._cmd = session.declare_publisher(keys.cmd_vel(self.ns))
         self._status = session.declare_publisher(keys.agent_status(self.ns))
         self._subs = [
@@ -66,6 +68,8 @@ class AgentNode:
             self._subs.append(subscribe(session, keys.odom(self.ns), codecs.decode_odom,
                                         lambda _k, o: policy.on_pose(o.x, o.y, o.yaw)))
         self._alive = session.liveliness().declare_token(keys.agent_alive(self.ns))
+        self._heart = threading.Thread(target=self._beating, name="agent-heartbeat", daemon=True)
+        self._heart.start()
 
     def _on_control(self, _key: str, command) -> None:
         if self.policy.on_control(command):
@@ -82,13 +86,22 @@ class AgentNode:
         self.policy.on_scan(scan)
         self._act(received)
 
-    def _heartbeat(self) -> None:
-        """Under ``_lock``: a gap over ``max_age`` since the last beat means the process was stalled."""
+    def _heartbeat(self) -> bool:
+        """Under ``_lock``: a gap over ``max_age`` since the last beat means the process was stalled (True)."""
         now = time.monotonic()
-        if now - self._beat > self.policy.max_age:
+        stalled = now - self._beat > self.policy.max_age
+        if stalled:
             self.stalls += 1
             self.policy.on_stall(now - self._beat)
         self._beat = now
+        return stalled
+
+    def _beating(self) -> None:
+        while not self._closing.wait(HEARTBEAT_PERIOD):
+            with self._lock:
+                stalled = self._heartbeat()
+            if stalled:
+                self._act(time.monotonic())  # the zero Twist and the "stalled" status go out now
 
     def _act(self, since: float) -> None:
         with self._lock:  # scan callbacks and the watchdog never interleave their commands
@@ -105,14 +118,10 @@ class AgentNode:
     def tick(self) -> None:
         """Watchdog: without fresh scans nobody calls :meth:`_act`; re-decide (and so stop) from here."""
         now = time.monotonic()
-        with self._lock:
-            stalled = now - self._beat > self.policy.max_age
-        if stalled or now - self.last_decided >= WATCHDOG_PERIOD * 2:
-            self._act(now)  # after a stall: the zero Twist and the "stalled" status go out now
-            return
-        with self._lock:
-            self._heartbeat()
-            if now - self.last_status >= STATUS_PERIOD:
+        if now - self.last_decided >= WATCHDOG_PERIOD * 2:
+            self._act(now)
+        elif now - self.last_status >= STATUS_PERIOD:
+            with self._lock:
                 self._publish_status()
 
     def _publish_status(self) -> None:
@@ -130,6 +139,8 @@ class AgentNode:
 
     def stop(self) -> None:
         """Last words: a zero Twist and a final status; then the subscriptions and the token go."""
+        self._closing.set()
+        self._heart.join(1.0)
         for sub in self._subs:
             sub.undeclare()
         with self._lock:
