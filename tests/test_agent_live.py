@@ -272,3 +272,18 @@ def test_stop_command_drops_the_goal_until_the_next_one(tmp_path):
     assert (held.state, held.reason, held.linear, held.angular) == ("holding", "no goal", 0.0, 0.0)
     policy.on_goal(codecs.Pose2DStamped(-1.0, 0.0, 0.0, 0.0, frame_id="map"))
     assert policy.decide().state == "driving"
+
+
+def test_after_a_stall_the_goal_is_dropped_even_with_fresh_looking_inputs_until_a_new_goal(tmp_path):
+    """A SIGCONTed agent finds scans and poses that arrived just now (queued while it slept): it must not
+    drive on them to the old goal."""
+    world = load_world("stage1")
+    policy = LivePolicy(constant_action_model(tmp_path / "m.pt", 2), TaskConfig.paper(), clock=Clock())
+    policy.on_goal(codecs.Pose2DStamped(1.0, 0.0, 0.0, 0.0, frame_id="map"))
+    policy.on_stall(3.0)
+    policy.on_scan(wire_scan(world, (0, 0, 0)))
+    policy.on_pose(0.0, 0.0, 0.0)
+    held = policy.decide()
+    assert (held.state, held.reason, held.linear, held.angular) == ("holding", "stalled", 0.0, 0.0)
+    policy.on_goal(codecs.Pose2DStamped(1.0, 0.0, 0.0, 0.0, frame_id="map"))  # the service sends it again
+    assert policy.decide().state == "driving"
