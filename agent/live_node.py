@@ -4,7 +4,11 @@ Subscribes ``scan``, the pose (``tracked_pose`` from the overhead tracker, or ``
 ``goal_pose`` and, with the tracker, its JSON status; publishes one ``cmd_vel`` per scan, held to the
 Burger's limits (:func:`domain.robot.clamp_twist`) whatever the model's actions ask. A watchdog tick
 (10 Hz) re-decides when scans stop coming, so the robot is told to stop within about ``max_age`` + 0.1 s of
-its last fresh input. It holds a liveliness token (``arena/NS/agent/alive``) and publishes a JSON status on
+its last fresh input. A process that did not run for longer than ``max_age`` (SIGSTOP and SIGCONT, swapping:
+its heartbeat thread, beating every 0.1 s, finds its last beat that old) drops its goal before it acts on
+anything that queued up meanwhile (:meth:`agent.live.LivePolicy.on_stall`), so a woken agent never drives on
+stale scans or past an emergency stop still in its queue. It holds a liveliness token
+(``arena/NS/agent/alive``) and publishes a JSON status on
 ``arena/NS/agent/status`` at least twice a second. On SIGINT/SIGTERM it sends a zero Twist and closes.
 
 It may hold several models (``--model A --model B``): the first drives until the evaluation service picks
@@ -32,6 +36,7 @@ from wire.subscriber import MALFORMED, decode_json, subscribe
 log = logging.getLogger(__name__)
 
 WATCHDOG_PERIOD = 0.1  # s
+HEARTBEAT_PERIOD = 0.1  # s
 STATUS_PERIOD = 0.5    # s
 
 
@@ -56,6 +61,9 @@ class AgentNode:
         self.last_status = 0.0
         self.latency_ms: float | None = None
         self.commands = 0
+        self.stalls = 0
+        self._beat = time.monotonic()  # when the heartbeat thread or a command last ran (under _lock)
+        self._closing = threading.Event()
         self._cmd = session.declare_publisher(keys.cmd_vel(self.ns))
         self._status = session.declare_publisher(keys.agent_status(self.ns))
         self._subs = [
@@ -76,6 +84,8 @@ class AgentNode:
                                         lambda _k, o: policy.on_pose(o.x, o.y, o.yaw)))
         self._select = session.declare_queryable(keys.agent_select(self.ns), self._on_select)
         self._alive = session.liveliness().declare_token(keys.agent_alive(self.ns))
+        self._heart = threading.Thread(target=self._beating, name="agent-heartbeat", daemon=True)
+        self._heart.start()
 
     def _on_control(self, _key: str, command) -> None:
         if self.policy.on_control(command):
@@ -115,8 +125,26 @@ class AgentNode:
         self.policy.on_scan(scan)
         self._act(received)
 
+    def _heartbeat(self) -> bool:
+        """Under ``_lock``: a gap over ``max_age`` since the last beat means the process was stalled (True)."""
+        now = time.monotonic()
+        stalled = now - self._beat > self.policy.max_age
+        if stalled:
+            self.stalls += 1
+            self.policy.on_stall(now - self._beat)
+        self._beat = now
+        return stalled
+
+    def _beating(self) -> None:
+        while not self._closing.wait(HEARTBEAT_PERIOD):
+            with self._lock:
+                stalled = self._heartbeat()
+            if stalled:
+                self._act(time.monotonic())  # the zero Twist and the "stalled" status go out now
+
     def _act(self, since: float, announce: bool = False) -> None:
         with self._lock:  # scan callbacks and the watchdog never interleave their commands
+            self._heartbeat()
             decision = self.policy.decide()
             self._cmd.put(codecs.encode_twist(*clamp_twist(decision.linear, decision.angular)))
             self.latency_ms = (time.monotonic() - since) * 1e3
@@ -145,7 +173,7 @@ class AgentNode:
                 "pose_source": self.pose_source, "model": p.model.source, "algorithm": p.model.algorithm,
                 "model_name": self.active, "model_hash": p.model.hash, "models": list(self.models),
                 "commands": self.commands, "rejected_goals": p.rejected_goals, "goal_refusal": p.goal_refusal,
-                "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(),
+                "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(), "stalls": self.stalls,
                 "t": time.time()}
 
     def _publish_status(self) -> None:
@@ -154,6 +182,8 @@ class AgentNode:
 
     def stop(self) -> None:
         """Last words: a zero Twist and a final status; then the subscriptions and the token go."""
+        self._closing.set()
+        self._heart.join(1.0)
         for sub in self._subs:
             sub.undeclare()
         self._select.undeclare()

@@ -10,7 +10,10 @@ virtual robot to its spawn (with seeded jitter) before each trial and starts the
 trial after each valid one, so a session runs unattended; otherwise an operator confirms the robot is back
 at the start before each trial. Before the goal of a trial of a session of several models goes out, the
 agent is told which model drives it and must confirm it (``arena/NS/agent/select``; its hash is checked
-against the session's where it names one). Each robot namespace runs independently.
+against the session's where it names one). Each robot namespace runs independently. Each trial stores the
+battery voltage it starts and ends at; a low battery warns and then pauses the robot's sessions
+(:mod:`evaluation.battery`); an emergency stop (:meth:`Runner.emergency_stop`) zeroes the robot's velocity
+itself (:mod:`evaluation.estop`), aborts its trial and pauses its sessions (:mod:`evaluation.session_pause`).
 
 Threads: Zenoh callbacks decide under one lock (microseconds of work); the database is written by
 :class:`evaluation.trial_writer.TrialWriter`; a watchdog notices missing poses; resets and follow-up
@@ -37,16 +40,28 @@ from typing import Any
 import zenoh
 
 from domain.world import World
+from evaluation.battery import BatteryMonitor
+from evaluation.estop import ZeroTwistHold
 from evaluation.live_hub import LiveHub
 from evaluation.models import Outcome
 from evaluation.namespaces import LruMap, TrackedNamespaces
-from evaluation.outcomes import AGENT_GONE, NO_POSE, OPERATOR_ABORT, SERVICE_STOPPED, TRACKING_LOST, Ending
+from evaluation.outcomes import (
+    AGENT_GONE,
+    EMERGENCY_STOP,
+    NO_POSE,
+    OPERATOR_ABORT,
+    SERVICE_STOPPED,
+    TRACKING_LOST,
+    Ending,
+)
 from evaluation.pose_trust import Accepted
 from evaluation.robot_link import ResetError, RobotBus, SelectError
 from evaluation.robot_state import RobotState, Seen, jittered_spawn
 from evaluation.runner_config import RunnerConfig
 from evaluation.runner_protocol import RunnerError
-from evaluation.schemas import COUNTED, Message, Pose, Sample, SessionOut, Slot, TrialOut
+from evaluation.schemas import COUNTED, Message, Pose, Sample, SessionOut, Slot, StopOut, TrialOut
+from evaluation.session_pause import BATTERY_LOW, SessionPauses
+from evaluation.session_pause import EMERGENCY_STOP as STOPPED
 from evaluation.store import Store
 from evaluation.trial_watch import TrialWatch
 from evaluation.trial_writer import TrialWriter
@@ -75,6 +90,9 @@ class Runner:
         self._closing: dict[int, Future] = {}  # trials ended here and not yet closed in the store
         self._stopping = threading.Event()
         self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="trial-start")
+        self.batteries = BatteryMonitor(self.config.battery)
+        self.pauses = SessionPauses(store)
+        self.estop = ZeroTwistHold(session, self.config.estop_hold)
         self.bus = RobotBus(session, self, self.namespaces.admits)
         self._watchdog = threading.Thread(target=self._watch_poses, name="pose-watchdog", daemon=True)
         self._watchdog.start()
@@ -158,6 +176,11 @@ class Runner:
         with self._cond:
             self._robot(ns).agent_models = tuple(m for m in models if isinstance(m, str)) if isinstance(models, list) else ()
             self.hub.agent(ns, status=status)
+            watch = self._robots[ns].watch if ns in self._robots else None
+            if watch is not None and status.get("reason") == "stalled":
+                # The agent stalled and dropped its goal (agent.live_node); the trial still runs: send it again.
+                goal = self.bus.publish_goal(ns, watch.trial.goal.x, watch.trial.goal.y, watch.t0)
+                self.writer.message(watch.trial_id, Message(watch.last_t, "goal_pose", codecs.POSE_STAMPED, goal))
 
     def on_tracker_status(self, ns: str, status: dict[str, Any]) -> None:
         with self._cond:
@@ -187,6 +210,36 @@ class Runner:
             with self._cond:
                 self._robot(ns).reset_t = float(event["t"])
                 self._cond.notify_all()
+
+    def on_battery(self, ns: str, battery: codecs.Battery) -> None:
+        with self._cond:
+            robot = self._robot(ns)
+            crossed, status = self.batteries.update(ns, battery)
+            self.hub.battery(ns, status)
+            session_id = robot.watch.trial.session_id if robot.watch is not None else None
+            volts = self.batteries.voltage(ns)
+        if crossed in ("warn", "pause"):
+            try:
+                self._pool.submit(self._battery_low, ns, crossed, volts, session_id)
+            except RuntimeError:  # the runner closed meanwhile
+                pass
+
+    def _battery_low(self, ns: str, level: str, volts: float, session_id: int | None) -> None:
+        """Log the warning (in the running trial's session, else the robot's newest unfinished one), or pause the
+        robot's sessions (the running trial finishes; none starts after it)."""
+        rules = self.config.battery
+        detail = {"namespace": ns, "voltage": round(volts, 3), "warn_voltage": rules.warn_voltage,
+                  "pause_voltage": rules.pause_voltage}
+        if level == "warn":
+            log.warning("robot '%s': battery at %.3f V, under %g V", ns or "/", volts, rules.warn_voltage)
+            if session_id is None:
+                open_ = [s.id for s in self.store.list_sessions() if s.robot_namespace == ns and s.next_slot]
+                session_id = open_[-1] if open_ else None
+            self.store.add_event("battery_warning", "runner", session_id=session_id, detail=detail)
+        else:
+            paused = self.pauses.pause([ns], BATTERY_LOW, "runner", detail)
+            log.warning("robot '%s': battery at %.3f V, under %g V: sessions %s paused", ns or "/", volts,
+                        rules.pause_voltage, paused)
 
     def _watch_poses(self) -> None:
         """Interrupt trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds)."""
@@ -222,7 +275,8 @@ class Runner:
         watch.ending = ending
         self.bus.send_stop(robot.ns)
         doubted, counts = watch.trust_events()
-        done = self.writer.finish(watch.trial_id, ending.outcome, actor=actor, metrics=watch.metrics(),
+        done = self.writer.finish(watch.trial_id, ending.outcome, actor=actor,
+                                  metrics={**watch.metrics(), "battery_end": self.batteries.voltage(robot.ns)},
                                   detail={"reason": ending.reason, **counts, **(detail or {})},
                                   events=doubted + (events or []))
         self._closing[watch.trial_id] = done
@@ -296,6 +350,46 @@ class Runner:
                                   f"within {self.config.start_tolerance} m")
             robot.confirmed = True
 
+    def emergency_stop(self, namespace: str | None, operator: str, reason: str) -> StopOut:
+        """Zero velocity to the robot (None: every robot the service knows) at once and for ``estop_hold``
+        seconds, its agent told to stop, its running trial aborted (reason ``emergency_stop``) and its
+        sessions paused until an operator resumes them."""
+        if namespace is not None:
+            targets = [keys.check_namespace(namespace)]
+        else:  # every robot heard, configured or named by a session
+            stored = self.store.session_namespaces()
+            with self._cond:
+                targets = sorted(set(self._robots) | set(self.config.robots) | stored)
+        self.estop.hold(targets)  # first: nothing below may delay the zero Twists
+        with self._cond:
+            self.pauses.stopped(targets)
+            for ns in targets:
+                self.bus.send_stop(ns)
+            running = [r for r in self._robots.values() if r.ns in targets and r.watch is not None]
+            trials = [r.watch.trial_id for r in running]
+            done = [self._end(r, EMERGENCY_STOP, actor=operator or "operator", detail={"note": reason})
+                    for r in running]
+        paused = self.pauses.pause(None if namespace is None else targets, STOPPED, operator or "operator",
+                                   {"reason": reason, "namespaces": targets, "trials_aborted": trials})
+        for future in done:
+            future.result(FINISH_WAIT)
+        log.warning("emergency stop of %s by %s: trials %s aborted, sessions %s paused",
+                    [ns or "/" for ns in targets], operator or "operator", trials, paused)
+        return StopOut(namespaces=targets, trials_aborted=trials, sessions_paused=paused, hold_s=self.estop.hold_s)
+
+    def resume_session(self, session: SessionOut, operator: str, note: str) -> SessionOut:
+        """Let a paused session run again; refused while its robot's battery is under the pause voltage."""
+        ns = session.robot_namespace
+        with self._cond:
+            voltage = self.batteries.voltage(ns)
+        floor = self.config.battery.pause_voltage
+        if voltage is not None and voltage < floor:
+            raise RunnerError(f"robot '{ns or '/'}' battery is at {voltage:.2f} V, under the pause voltage "
+                              f"{floor:g} V: swap or charge the battery first")
+        resumed = self.pauses.resume(session, operator, note)
+        self.estop.release(ns)
+        return resumed
+
     def close(self) -> None:
         self._stopping.set()
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -311,6 +405,7 @@ class Runner:
                 pass
         self.writer.close()
         self.hub.close()
+        self.estop.close()
         self.bus.close()
         self.session.close()
 
@@ -320,7 +415,8 @@ class Runner:
         return find_world(session.world, self.worlds_dir)
 
     def _start(self, session: SessionOut, slot: Slot, actor: str) -> TrialOut:
-        world, ns = self._world(session), session.robot_namespace
+        world, ns, began = self._world(session), session.robot_namespace, time.monotonic()
+        self.pauses.check(session)
         with self._cond:
             robot = self._robot(ns)
             if self._stopping.is_set():
@@ -336,10 +432,17 @@ class Runner:
             model_hash = self._select_model(robot, session, slot)
             with self._cond:
                 start = robot.fresh_pose(self.config.pose_source, self.config.pose_timeout)
+                battery = self.batteries.voltage(ns)
             trial = self.store.create_trial(session.id, slot, Pose(x=start.x, y=start.y, yaw=start.yaw),
-                                            model_hash=model_hash, actor=actor)
+                                            model_hash=model_hash, battery_start=battery, actor=actor)
             with self._cond:
-                self._begin(robot, trial, world)
+                stopped = self.pauses.stopped_during(ns, began)
+                if not stopped:
+                    self._begin(robot, trial, world)
+            if stopped:  # an emergency stop came while this start was being prepared: no goal goes out
+                self.store.finish_trial(trial.id, Outcome.aborted, actor=actor, battery_end=battery,
+                                        reason=EMERGENCY_STOP.reason, note="emergency stop while the trial started")
+                raise RunnerError(f"robot '{robot.name}' was emergency-stopped while the trial started")
             return trial
         finally:
             with self._cond:
