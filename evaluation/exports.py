@@ -19,7 +19,7 @@ TRIAL_COLUMNS = [
     "trial_id", "session_id", "session_name", "world", "algorithm", "model_id", "model_hash", "robot_namespace",
     "operator", "goal_index", "goal_x", "goal_y", "repetition", "start_x", "start_y", "start_yaw", "started_at",
     "ended_at", "outcome", "auto_outcome", "override_reason", "episode_time", "path_length", "min_clearance",
-    "n_commands", "shortest_path",
+    "n_commands", "shortest_path", "paused_time",  # new columns go last: readers index the old ones
 ]
 
 
@@ -65,5 +65,5 @@ def trials_csv(trials: Iterable[TrialOut], sessions: Mapping[int, SessionOut]) -
             t.id, t.session_id, s.name, t.world, t.algorithm, s.model_id, s.model_hash, s.robot_namespace, s.operator,
             t.goal_index, t.goal.x, t.goal.y, t.repetition, t.start.x, t.start.y, t.start.yaw, t.started_at,
             t.ended_at, t.outcome, t.auto_outcome, t.override_reason, t.episode_time, t.path_length,
-            t.min_clearance, t.n_commands, t.shortest_path)])
+            t.min_clearance, t.n_commands, t.shortest_path, t.paused_time)])
     return out.getvalue()

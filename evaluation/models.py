@@ -96,7 +96,8 @@ class Trial(Base):
     outcome: Mapped[Outcome | None] = mapped_column(outcome_type("outcome"), index=True)
     auto_outcome: Mapped[Outcome | None] = mapped_column(outcome_type("auto_outcome"))
     override_reason: Mapped[str | None] = mapped_column(sa.Text)
-    episode_time: Mapped[float | None]  # seconds
+    episode_time: Mapped[float | None]  # seconds, pauses left out
+    paused_time: Mapped[float | None]  # seconds the trial was paused (no pose of the robot); NULL: before 0004
     path_length: Mapped[float | None]  # metres
     min_clearance: Mapped[float | None]  # metres, robot centre to nearest obstacle
     n_commands: Mapped[int | None]  # cmd_vel messages the policy sent

@@ -4,8 +4,9 @@ Starting a trial publishes the goal to the robot's agent and starts the clock. E
 source and the other one), scan and command that follows is recorded for the trial; the first of
 success, collision (footprint on the world's geometry, stall, scan or out of the arena) and timeout ends it
 (:mod:`evaluation.outcomes`, applied by :class:`evaluation.trial_watch.TrialWatch`), and the agent is told to
-stop. A trial is interrupted, not continued, when the tracker loses the robot, no pose came for
-``pose_timeout``, or the agent's liveliness token disappears. With ``sim`` the runner resets the
+stop. When the tracker loses the robot or no pose came for ``pose_timeout`` the robot holds (its agent sees
+the same) and the trial pauses, its clock stopped (:mod:`evaluation.trial_pause`); it is interrupted, not
+continued, when that lasts ``pause_limit``, or when the agent's liveliness token disappears. With ``sim`` the runner resets the
 virtual robot to its spawn (with seeded jitter) before each trial and starts the session's next planned
 trial after each valid one, so a session runs unattended; otherwise an operator confirms the robot is back
 at the start before each trial. Each robot namespace runs independently.
@@ -127,6 +128,8 @@ class Runner:
             robot.poses[source] = Seen(x, y, yaw, t, received)
             if not decisive:
                 return
+            if watch is not None and watch.paused and not (source == "tracker" and robot.tracker_state == "lost"):
+                self._resume(robot, t, received)
             ending = watch.on_pose(x, y, t, received) if watch is not None else None
             self.hub.pose(ns, source, t, x, y, yaw, watch.live() if watch is not None else None)
             if ending is not None:
@@ -161,7 +164,7 @@ class Runner:
             robot.tracker_state = status.get("state") if isinstance(status.get("state"), str) else None
             self.hub.tracker(ns, status)
             if robot.tracker_state == "lost" and robot.watch is not None and self.config.pose_source == "tracker":
-                self._interrupt(robot, TRACKING_LOST, f"the tracker lost robot '{robot.name}'")
+                self._pause(robot, TRACKING_LOST.reason)
 
     def on_agent_alive(self, ns: str, alive: bool, announced: bool = True) -> None:
         """``announced``: the token came or went just now (or is the liveliness history at start-up); False:
@@ -185,8 +188,9 @@ class Runner:
                 self._cond.notify_all()
 
     def _watch_poses(self) -> None:
-        """Interrupt trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds)."""
-        source, limit = self.config.pose_source, self.config.pose_timeout
+        """Pause trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds); interrupt
+        those paused for longer than ``pause_limit``."""
+        source, limit, pause_limit = self.config.pose_source, self.config.pose_timeout, self.config.pause_limit
         refreshed, failing = time.monotonic(), False
         while not self._stopping.wait(min(0.05, limit / 5)):
             if time.monotonic() - refreshed >= self.config.session_refresh:
@@ -201,10 +205,34 @@ class Runner:
             with self._cond:
                 for robot in [r for r in self._robots.values() if r.watch is not None]:
                     seen = robot.poses.get(source)
-                    age = time.monotonic() - seen.received if seen else math.inf
+                    now = time.monotonic()
+                    age = now - seen.received if seen else math.inf
                     if age > limit:
-                        self._interrupt(robot, NO_POSE, f"no {source} pose of '{robot.name}' for "
-                                        f"{age:.2f} s (limit {limit} s)")
+                        self._pause(robot, NO_POSE.reason)
+                    if robot.watch.pauses.wall_paused(now) > pause_limit:
+                        lost = source == "tracker" and robot.tracker_state == "lost"
+                        what = f"the tracker lost '{robot.name}'" if lost else f"no {source} pose of '{robot.name}'"
+                        self._interrupt(robot, TRACKING_LOST if lost else NO_POSE,
+                                        f"{what} for {age:.2f} s (paused after {limit} s, limit {pause_limit} s)")
+
+    # --- pausing a trial (under the lock) --------------------------------------------------------------
+
+    def _pause(self, robot: RobotState, why: str) -> None:
+        """The robot holds (its agent sees the same stale input): stop the trial's clock, don't end it."""
+        watch = robot.watch
+        if watch.paused:
+            return
+        pause = watch.pause(why, time.monotonic())
+        log.warning("trial %d paused at %.1f s: %s (interrupted after %s s)", watch.trial_id, pause.at, why,
+                    self.config.pause_limit)
+        self.hub.trial(robot.ns, watch.status())
+
+    def _resume(self, robot: RobotState, t: float, received: float) -> None:
+        watch = robot.watch
+        pause = watch.resume(t, received)
+        log.info("trial %d resumed after a pause of %.2f s (%.2f s of wall clock)", watch.trial_id, pause.length,
+                 pause.wall)
+        self.hub.trial(robot.ns, watch.status())
 
     # --- ending a trial (under the lock) ---------------------------------------------------------------
 

@@ -24,7 +24,8 @@ class RunnerConfig(FrozenConfig):
     robots: tuple[str, ...] = ()  # namespaces followed besides the sessions' and the default "" (--robot)
     max_robots: Annotated[int, Field(ge=1)] = 64  # robot states kept; beyond, the least recently heard idle one goes
     session_refresh: Positive = 1.0  # s between reads of the sessions' namespaces from the store
-    pose_timeout: Positive = 0.5  # s (wall clock) without a pose of pose_source: the trial is interrupted
+    pose_timeout: Positive = 0.5  # s (wall clock) without a pose of pose_source: the trial pauses
+    pause_limit: Positive = 5.0  # s (wall clock) a trial may stay paused (no pose, tracker lost) before it is interrupted
     start_tolerance: Positive = 0.3  # m: a real robot confirmed at the start must be this close to the spawn
     jitter: tuple[NonNegative, NonNegative] = (0.05, 0.1)  # m, rad: uniform spread of the virtual robot's reset pose
     seed: int = 0  # jitter seed, combined with the session id and the slot (reproducible per trial)

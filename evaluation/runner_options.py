@@ -22,6 +22,10 @@ def add_runner_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--stall-time", type=float, metavar="S",
                    help="a collision when forward motion is commanded this many seconds of robot time while the "
                         "pose moves less than 0.03 m (default: 1.0)")
+    g.add_argument("--pause-limit", type=float, metavar="S",
+                   help="a trial whose robot is unseen (no decisive pose for 0.5 s, or the tracker lost it) pauses: "
+                        "the robot holds and the trial's clock stops until fresh poses come; it is interrupted only "
+                        "after this many seconds of wall clock (default: 5)")
     g.add_argument("--jitter", type=float, nargs=2, metavar=("M", "RAD"),
                    help="with --sim: spread of the reset pose around the spawn (default: 0.05 m 0.1 rad)")
     g.add_argument("--seed", type=int, help="with --sim: seed of the reset jitter (default: 0)")
@@ -40,6 +44,7 @@ def runner_config(args: argparse.Namespace):
     rules = {"timeout": args.trial_timeout, "footprint_margin": args.footprint_margin, "stall_time": args.stall_time}
     rules = {k: v for k, v in rules.items() if v is not None}
     given = {"jitter": tuple(args.jitter) if args.jitter else None, "seed": args.seed, "live_rate": args.live_rate,
+             "pause_limit": args.pause_limit,
              "rules": TrialRules(**rules) if rules else None,
              "robots": tuple(args.robots) if args.robots else None}
     return RunnerConfig(sim=args.sim, pose_source=args.pose, **{k: v for k, v in given.items() if v is not None})

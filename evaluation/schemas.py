@@ -118,7 +118,9 @@ class TrialOut(_Record):
     outcome: Outcome | None = Field(description="null while running; an operator's override if any")
     auto_outcome: Outcome | None = Field(description="the runner's own decision, kept when overridden")
     override_reason: str | None
-    episode_time: float | None = Field(description="seconds")
+    episode_time: float | None = Field(description="seconds, the trial's pauses left out")
+    paused_time: float | None = Field(None, description="seconds the trial was paused (its robot unseen, holding); "
+                                                        "null for trials stored before pauses were")
     path_length: float | None = Field(description="metres")
     min_clearance: float | None = Field(description="metres from the robot centre to the nearest obstacle")
     n_commands: int | None

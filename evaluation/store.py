@@ -239,7 +239,7 @@ class Store:
     def finish_trial(self, trial_id: int, outcome: Outcome | str, *, ended_at: datetime | None = None,
                      episode_time: float | None = None, path_length: float | None = None,
                      min_clearance: float | None = None, n_commands: int | None = None, actor: str = "runner",
-                     **detail: Any) -> TrialOut:
+                     paused_time: float | None = None, **detail: Any) -> TrialOut:
         """Close a running trial with the runner's decision. Missing ``episode_time`` is end minus start;
         missing ``path_length`` is the length of the stored trajectory (of its first sample's source)."""
         try:
@@ -251,13 +251,13 @@ class Store:
             row.ended_at = ended_at or now()
             row.episode_time = episode_time if episode_time is not None else (row.ended_at - row.started_at).total_seconds()
             row.path_length = path_length if path_length is not None else trajectory_length(db, trial_id)
-            row.min_clearance, row.n_commands = min_clearance, n_commands
-            check_finite(f"trial {trial_id} metrics", *(v for v in (row.episode_time, row.path_length, min_clearance)
-                                                        if v is not None))
+            row.min_clearance, row.n_commands, row.paused_time = min_clearance, n_commands, paused_time
+            check_finite(f"trial {trial_id} metrics", *(v for v in (row.episode_time, row.path_length, min_clearance,
+                                                                    paused_time) if v is not None))
             row.outcome = row.auto_outcome = outcome
             self._log(db, "trial_finished", actor, row.session_id, trial_id, outcome=outcome.value,
                       episode_time=row.episode_time, path_length=row.path_length, min_clearance=min_clearance,
-                      n_commands=n_commands, **detail)
+                      n_commands=n_commands, **({"paused_time": paused_time} if paused_time else {}), **detail)
             return trial_out(row)
 
     def override_outcome(self, trial_id: int, outcome: Outcome | str, reason: str, actor: str) -> TrialOut:

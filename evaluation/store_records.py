@@ -60,5 +60,6 @@ def trial_out(row: Trial) -> TrialOut:
                     goal_index=row.goal_index, goal=Point(x=row.goal_x, y=row.goal_y), repetition=row.repetition,
                     start=Pose(x=row.start_x, y=row.start_y, yaw=row.start_yaw), started_at=row.started_at,
                     ended_at=row.ended_at, outcome=row.outcome, auto_outcome=row.auto_outcome,
-                    override_reason=row.override_reason, episode_time=row.episode_time, path_length=row.path_length,
+                    override_reason=row.override_reason, episode_time=row.episode_time,
+                    paused_time=row.paused_time, path_length=row.path_length,
                     min_clearance=row.min_clearance, n_commands=row.n_commands, shortest_path=row.shortest_path)

@@ -14,6 +14,9 @@ With ``trust`` rules (the runner always gives them; a replay of a known stream n
 vetted (:mod:`evaluation.pose_trust`): :meth:`TrialWatch.refuse` turns away moves no Burger could make, and a
 goal reached by the decisive pose counts only when the other source, if the robot has one in this trial,
 agrees. What was refused goes into the trial's event log (:meth:`TrialWatch.trust_events`).
+
+While the runner cannot see the robot the trial is paused (:mod:`evaluation.trial_pause`): its clock stands
+still, so episode time and the timeout leave the pauses out; they are reported beside it (``paused_time``).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from evaluation.outcomes import (
 )
 from evaluation.pose_trust import Accepted, PoseGate, TrustRules, disagreement
 from evaluation.schemas import TrialOut
+from evaluation.trial_pause import Pause, PauseClock
 
 EVENTS_KEPT = 10  # refused poses listed one by one in the event log; the rest are counted
 
@@ -47,7 +51,7 @@ class TrialWatch:
                  decisive: str = "tracker", references: dict[str, Accepted] | None = None) -> None:
         self.trial, self.ns, self.world, self.rules = trial, namespace, world, rules
         self.goal = (trial.goal.x, trial.goal.y)
-        self.t0 = self.last_t = t0
+        self.t0 = self.last_t = self.last_pose_t = t0
         self.sim = sim  # the robot is a virtual one (reset by the runner)
         self.path: list[tuple[float, float]] = [start_xy]
         self.n_commands = 0
@@ -61,13 +65,33 @@ class TrialWatch:
                       for source in ("tracker", "odom")} if trust is not None else {}
         self.refused: list[dict] = []  # the first EVENTS_KEPT refused poses and unconfirmed arrivals
         self.n_refused = self.n_unconfirmed = 0
+        self.pauses = PauseClock()
 
     @property
     def trial_id(self) -> int:
         return self.trial.id
 
     def elapsed(self, t: float | None = None) -> float:
-        return max(0.0, (self.last_t if t is None else t) - self.t0)
+        """Seconds of robot clock since ``t0`` up to stamp ``t`` (default: the latest), pauses left out."""
+        t = self.last_t if t is None else t
+        return max(0.0, t - self.t0 - self.pauses.excluded(t))
+
+    @property
+    def paused(self) -> bool:
+        return self.pauses.paused
+
+    def pause(self, why: str, now: float) -> Pause:
+        """The decisive pose went stale (or the tracker lost the robot), noticed at ``now`` (monotonic): the
+        clock stops at the last decisive pose."""
+        return self.pauses.begin(self.last_pose_t, now, why, self.elapsed(self.last_pose_t))
+
+    def resume(self, t: float, now: float) -> Pause:
+        """A fresh decisive pose stamped ``t``: the clock runs on from here; returns the finished pause."""
+        return self.pauses.resume(t, now)
+
+    def paused_time(self) -> float:
+        """Seconds of robot clock the trial was paused (a pause still running counts up to the latest stamp)."""
+        return self.pauses.excluded(self.last_t)
 
     def refuse(self, source: str, x: float, y: float, yaw: float, t: float, received: float) -> str | None:
         """Vet a pose of ``source`` stamped at or after ``t0``: why it is refused (logged for the event log),
@@ -92,7 +116,7 @@ class TrialWatch:
         ending if this pose decides it: out of bounds, footprint, stall, goal, timeout, in that order."""
         if t < self.t0:
             return None
-        self.last_t = max(self.last_t, t)
+        self.last_t, self.last_pose_t = max(self.last_t, t), max(self.last_pose_t, t)
         self.path.append((x, y))
         self.clearance = self.world.clearance(x, y)
         self.min_clearance = min(self.min_clearance, self.clearance)
@@ -110,7 +134,9 @@ class TrialWatch:
     def trust_events(self) -> tuple[list[tuple[str, dict]], dict[str, int]]:
         """The event-log entries of what was not believed, and its counts for the trial's closing detail."""
         events = [(e["kind"], {k: v for k, v in e.items() if k != "kind"}) for e in self.refused]
-        counts = {"refused_poses": self.n_refused, "unconfirmed_arrivals": self.n_unconfirmed}
+        events += [("trial_paused", p.record()) for p in self.pauses.pauses]
+        counts = {"refused_poses": self.n_refused, "unconfirmed_arrivals": self.n_unconfirmed,
+                  "pauses": len(self.pauses.pauses)}
         return events, {k: v for k, v in counts.items() if v}
 
     def on_scan(self, ranges: np.ndarray, t: float, range_min: float, range_max: float) -> Ending | None:
@@ -143,7 +169,7 @@ class TrialWatch:
         xy = np.asarray(self.path, dtype=np.float64)
         length = float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0
         clearance = self.min_clearance
-        return {"episode_time": self.elapsed(), "path_length": length,
+        return {"episode_time": self.elapsed(), "paused_time": self.paused_time(), "path_length": length,
                 "min_clearance": finite(clearance),  # None: a world with no obstacles
                 "n_commands": self.n_commands}
 
@@ -156,6 +182,7 @@ class TrialWatch:
         return {"trial_id": self.trial.id, "session_id": self.trial.session_id, "goal_index": self.trial.goal_index,
                 "repetition": self.trial.repetition, "goal": list(self.goal), "timeout": self.rules.timeout,
                 "elapsed": self.elapsed(), "goal_distance": self.goal_distance(), "n_commands": self.n_commands,
+                "paused": self.paused, "paused_time": self.paused_time(),
                 "state": "running" if self.ending is None else "finished",
                 "outcome": None if self.ending is None else self.ending.outcome.value,
                 "reason": None if self.ending is None else self.ending.reason}

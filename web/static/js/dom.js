@@ -46,6 +46,12 @@ export function duration(seconds) {
   return `${String(m).padStart(2, "0")}:${(s - 60 * m).toFixed(1).padStart(4, "0")}`;
 }
 
+/** A trial's episode time (its pauses left out), with the paused time beside it when it paused. */
+export function trialTime(trial) {
+  const paused = trial.paused_time > 0 ? ` (+${num(trial.paused_time, 1)} s paused)` : "";
+  return duration(trial.episode_time) + paused;
+}
+
 /** A time of today as hh:mm:ss, an older one with its date. */
 export function localTime(iso) {
   if (!iso) return "–";

@@ -3,7 +3,7 @@
 
 import { credentials, download, get, query } from "./api.js";
 import { renderSuccessChart, renderTrainingChart } from "./charts.js";
-import { $, duration, el, num, outcomeBadge, replaceChildren, say, sessionLabel } from "./dom.js";
+import { $, el, num, outcomeBadge, replaceChildren, say, sessionLabel, trialTime } from "./dom.js";
 import { renderTable1 } from "./table1.js";
 import { renderTrajectories } from "./trajectories.js";
 
@@ -88,7 +88,7 @@ export class ResultsView {
         el("td", { text: `#${t.id}` }), el("td", { text: session ? session.name : `#${t.session_id}` }),
         el("td", { text: t.algorithm.toUpperCase() }), el("td", { text: `G${t.goal_index} · ${t.repetition + 1}` }),
         el("td", {}, outcomeBadge(t)),
-        el("td", { text: duration(t.episode_time) }), el("td", { text: num(t.path_length) }),
+        el("td", { text: trialTime(t) }), el("td", { text: num(t.path_length) }),
         el("td", { class: "downloads" },
           downloadLink(`/api/trials/${t.id}/trajectory.csv`, `trial-${t.id}.csv`, "CSV"),
           downloadLink(`/api/trials/${t.id}/export.json`, `trial-${t.id}.json`, "JSON"),

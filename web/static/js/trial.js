@@ -4,7 +4,7 @@
 
 import { credentials, get, post } from "./api.js";
 import { askOverride, confirmAction } from "./dialogs.js";
-import { $, duration, el, localTime, num, outcomeBadge, replaceChildren, say, sessionLabel } from "./dom.js";
+import { $, duration, el, localTime, num, outcomeBadge, replaceChildren, say, sessionLabel, trialTime } from "./dom.js";
 
 const POLL_MS = 2000;
 
@@ -128,8 +128,10 @@ export class TrialPanel {
     $("#now-distance").textContent = live && trial.state === "running" && live.goal_distance != null
       ? `${num(live.goal_distance)} m` : "–";
     if (!trial) timer.textContent = "–";
-    else if (trial.state !== "running") timer.textContent = duration(trial.episode_time);
-    else if (live && live.elapsed != null) timer.textContent = duration(live.elapsed); // robot time (sim --speed)
+    else if (trial.state !== "running") timer.textContent = trialTime(trial);
+    else if (live && live.elapsed != null) { // robot time (sim --speed), standing still while paused
+      timer.textContent = duration(live.elapsed) + (live.paused ? " · paused: robot unseen, holding" : "");
+    }
     else timer.textContent = duration((Date.now() - Date.parse(trial.started_at)) / 1000);
   }
 
@@ -139,7 +141,7 @@ export class TrialPanel {
       el("td", { text: `#${t.id}` }), el("td", { text: `G${t.goal_index} · ${t.repetition + 1}` }),
       el("td", {}, outcomeBadge(t), t.override_reason
         ? el("span", { class: "note", text: ` (was ${t.auto_outcome}: ${t.override_reason})` }) : null),
-      el("td", { text: duration(t.episode_time), title: `started ${localTime(t.started_at)}` }),
+      el("td", { text: trialTime(t), title: `started ${localTime(t.started_at)}` }),
       el("td", {}, t.state === "finished" ? el("button", { type: "button", class: "small", text: "Override…",
         onclick: () => this.override(t) }) : null))));
   }
