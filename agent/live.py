@@ -115,15 +115,19 @@ class LivePolicy:
         else:
             why = None
         if why:
-            with self._lock:
-                self.rejected_goals += 1
-                self.goal_refusal = why
-            log.warning("refused %s", why)
+            self.refuse(why)
             return False
         with self._lock:
             self.goal, self.goal_reached = (goal.x, goal.y), False
         log.info("new goal (%.2f, %.2f) in frame %s", goal.x, goal.y, goal.frame_id)
         return True
+
+    def refuse(self, why: str) -> None:
+        """Count and log a refused goal (or return request), keeping why in ``goal_refusal``."""
+        with self._lock:
+            self.rejected_goals += 1
+            self.goal_refusal = why
+        log.warning("refused %s", why)
 
     def on_control(self, command: dict) -> bool:
         """``{"command": "stop"}`` (from the evaluation service): drop the goal and hold until the next one.
@@ -140,6 +144,17 @@ class LivePolicy:
         if state in ("lost", "tracking"):
             with self._lock:
                 self.tracker_lost = state == "lost"
+
+    def pose_now(self) -> tuple[tuple[float, float, float] | None, str]:
+        """The latest pose if it may be driven on (fresh, the tracker not lost), else None and why not: what
+        the return drive (:mod:`agent.return_drive`), which needs no scan, steers by."""
+        now = self.clock()
+        with self._lock:
+            if self.use_tracker and self.tracker_lost:
+                return None, "tracker lost"
+            if self.pose is None or now - self.pose[0] > self.max_age:
+                return None, "no pose" if self.pose is None else "pose stale"
+            return self.pose[1], ""
 
     # --- the decision ----------------------------------------------------------------------------------
     def _hold(self, reason: str, distance: float | None = None) -> Decision:

@@ -4,7 +4,9 @@ Subscribes ``scan``, the pose (``tracked_pose`` from the overhead tracker, or ``
 ``goal_pose`` and, with the tracker, its JSON status; publishes one ``cmd_vel`` per scan, held to the
 Burger's limits (:func:`domain.robot.clamp_twist`) whatever the model's actions ask. A watchdog tick
 (10 Hz) re-decides when scans stop coming, so the robot is told to stop within about ``max_age`` + 0.1 s of
-its last fresh input. It holds a liveliness token (``arena/NS/agent/alive``) and publishes a JSON status on
+its last fresh input. Asked to (``{"command": "return"}`` on ``arena/NS/agent/control``) it drives back to
+the start instead (:mod:`agent.return_drive`), steering on every pose. It holds a liveliness token
+(``arena/NS/agent/alive``) and publishes a JSON status on
 ``arena/NS/agent/status`` at least twice a second. On SIGINT/SIGTERM it sends a zero Twist and closes.
 """
 
@@ -13,12 +15,14 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import threading
 import time
 
 import zenoh
 
 from agent.live import Decision, LivePolicy
+from agent.return_drive import GoToPose, ReturnRequest, parse_request
 from domain.robot import clamp_twist
 from wire import codecs, keys
 from wire.subscriber import MALFORMED, decode_json, subscribe
@@ -41,29 +45,75 @@ class AgentNode:
         self.last_status = 0.0
         self.latency_ms: float | None = None
         self.commands = 0
+        self.returning: _Return | None = None  # a drive back to the start the service asked for
         self._cmd = session.declare_publisher(keys.cmd_vel(self.ns))
         self._status = session.declare_publisher(keys.agent_status(self.ns))
         self._subs = [
             subscribe(session, keys.scan(self.ns), codecs.decode_scan, self._on_scan),
-            subscribe(session, keys.goal_pose(self.ns), codecs.decode_pose_stamped, lambda _k, g: policy.on_goal(g)),
+            subscribe(session, keys.goal_pose(self.ns), codecs.decode_pose_stamped, self._on_goal),
             subscribe(session, keys.agent_control(self.ns), decode_json, self._on_control),
         ]
         if pose_source == "tracker":
             self._subs += [
                 subscribe(session, keys.tracked_pose(self.ns), codecs.decode_pose_stamped,
-                          lambda _k, p: policy.on_pose(p.x, p.y, p.yaw)),
+                          lambda _k, p: self._on_pose(p.x, p.y, p.yaw)),
                 subscribe(session, keys.tracker_status(self.ns), decode_json, lambda _k, s: policy.on_tracker_status(s)),
                 session.liveliness().declare_subscriber(keys.tracker_alive(self.ns), self._on_tracker_liveliness,
                                                         history=True),
             ]
         else:
             self._subs.append(subscribe(session, keys.odom(self.ns), codecs.decode_odom,
-                                        lambda _k, o: policy.on_pose(o.x, o.y, o.yaw)))
+                                        lambda _k, o: self._on_pose(o.x, o.y, o.yaw)))
         self._alive = session.liveliness().declare_token(keys.agent_alive(self.ns))
 
     def _on_control(self, _key: str, command) -> None:
-        if self.policy.on_control(command):
+        if isinstance(command, dict) and command.get("command") == "return":
+            self._start_return(command)
+        elif self.policy.on_control(command):
+            self.returning = None
             self._act(time.monotonic())  # the zero Twist goes out now, not at the next scan
+
+    def _start_return(self, command: dict) -> None:
+        try:
+            request = parse_request(command, self.policy.goal_bounds)
+        except ValueError as exc:
+            self.policy.refuse(f"return refused: {exc}")
+            return
+        log.info("returning to the start (%.2f, %.2f, %.0f deg) by %s, %d waypoints", request.pose[0],
+                 request.pose[1], math.degrees(request.pose[2]), request.controller, len(request.path))
+        self.policy.on_control({"command": "stop"})  # the trial's goal is over
+        if request.controller == "policy":
+            self.policy.on_goal(codecs.Pose2DStamped(request.pose[0], request.pose[1], 0.0, 0.0))
+        self.returning = _Return(request)
+        self._act(time.monotonic())
+
+    def _on_goal(self, _key: str, goal: codecs.Pose2DStamped) -> None:
+        if self.policy.on_goal(goal):
+            self.returning = None  # the next trial begins
+
+    def _on_pose(self, x: float, y: float, yaw: float) -> None:
+        self.policy.on_pose(x, y, yaw)
+        r = self.returning
+        if r is not None and r.steering:
+            self._act(time.monotonic())  # the go-to-pose controller steers on every pose, not every scan
+
+    def _decide(self) -> Decision:
+        r = self.returning
+        if r is None:
+            return self.policy.decide()
+        if not r.steering:
+            decision = self.policy.decide()
+            if decision.reason != "goal reached":
+                return decision
+            r.steering = True  # the policy is within its goal radius: the controller does the rest
+        pose, why = self.policy.pose_now()
+        if pose is None:
+            return Decision(0.0, 0.0, "holding", why)
+        v, w = r.controller.command(*pose)
+        distance = math.hypot(r.request.pose[0] - pose[0], r.request.pose[1] - pose[1])
+        if r.controller.phase == "done":
+            return Decision(0.0, 0.0, "holding", "at start", distance=distance)
+        return Decision(v, w, "driving", "", distance=distance)
 
     def _on_tracker_liveliness(self, sample) -> None:
         """The tracker's token went away (process died, link lost): hold now, not when the pose is stale."""
@@ -78,7 +128,7 @@ class AgentNode:
 
     def _act(self, since: float) -> None:
         with self._lock:  # scan callbacks and the watchdog never interleave their commands
-            decision = self.policy.decide()
+            decision = self._decide()
             self._cmd.put(codecs.encode_twist(*clamp_twist(decision.linear, decision.angular)))
             self.latency_ms = (time.monotonic() - since) * 1e3
             changed = decision.state != self.last.state or decision.reason != self.last.reason
@@ -105,6 +155,7 @@ class AgentNode:
                   "pose_source": self.pose_source, "model": p.model.source, "algorithm": p.model.algorithm,
                   "commands": self.commands, "rejected_goals": p.rejected_goals, "goal_refusal": p.goal_refusal,
                   "rejected_scans": p.rejected_scans, "malformed": MALFORMED.total(),
+                  "return": None if self.returning is None else self.returning.status(),
                   "t": time.time()}
         self._status.put(json.dumps(status))
         self.last_status = time.monotonic()
@@ -118,6 +169,20 @@ class AgentNode:
             self.last = Decision(0.0, 0.0, "holding", "stopped")
             self._publish_status()
         self._alive.undeclare()
+
+
+class _Return:
+    """A return in progress: the request, and its controller once it steers (at once with ``path``; with
+    ``policy`` once the policy stands within its goal radius of the start)."""
+
+    def __init__(self, request: ReturnRequest) -> None:
+        self.request = request
+        self.controller = GoToPose(request.path, request.pose[2], request.tolerance)
+        self.steering = request.controller == "path"
+
+    def status(self) -> dict:
+        phase = self.controller.phase if self.steering else "policy"
+        return {"controller": self.request.controller, "phase": phase, "pose": list(self.request.pose)}
 
 
 def run_agent(args: argparse.Namespace) -> int:

@@ -38,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "the model trained in stage 2)")
     p.add_argument("--trials", type=int, default=4, help="trials per evaluation goal (default 4, as in the paper)")
     p.add_argument("--exit", action="store_true", help="stop when the session is done instead of serving until Ctrl-C")
+    p.add_argument("--no-teleport", action="store_true",
+                   help="don't reset the virtual robot between trials: it drives itself back to the start, as a real "
+                        "robot does with `arena serve --return-to-start` (arena serve --sim --no-teleport)")
     add_pipeline_args(p)
     p.set_defaults(func=run_demo)
 
@@ -80,7 +83,7 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"==> secure Zenoh network: a part joins it only with {' '.join(every_part)} (passwords there, 0600)",
                   flush=True)
         print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({model})", flush=True)
-        pipe.start_service(extra=service_only)
+        pipe.start_service(extra=[*service_only, *(["--no-teleport"] if args.no_teleport else [])])
         pipe.start_scene(args.world, ideal=args.ideal)
         pipe.start_agent(model)
         url = f"http://127.0.0.1:{args.port}/"

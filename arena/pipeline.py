@@ -149,6 +149,7 @@ class Pipeline:
             if session.next_slot is None and not running:
                 return session
             self.check_alive()
+            running = running or self._returning()  # driving back to the start: the next trial follows
             # The service runs the plan trial after trial, but stops its chain when a trial cannot start
             # (e.g. right after an interrupted one, before a fresh pose): start the next one again, as an
             # operator would, a few times.
@@ -180,6 +181,11 @@ class Pipeline:
 
     def _running(self, session_id: int) -> bool:
         return any(t.outcome is None for t in self.api.session_trials(session_id))
+
+    def _returning(self) -> bool:
+        """The robot is driving itself back to the start (``arena serve --no-teleport``)."""
+        state = self.api.get("/api/live/state").get("robots", {}).get(self.namespace, {})
+        return (state.get("return") or {}).get("state") == "driving"
 
     def check_alive(self) -> None:
         """Raise with its last output if a part that must stay up has exited."""

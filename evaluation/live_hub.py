@@ -17,6 +17,8 @@ for everyone.
   reconnecting client loses no part of the trail.
 - ``pose`` {ns, t, x, y, yaw, source, trial_id, elapsed, goal_distance}: the latest pose; while a trial runs
   (``trial_id`` set), append it to the trail.
+- ``return`` {ns, state (driving | arrived | stopped), why, distance, heading_error_deg, elapsed, route,
+  controller}: the robot's drive back to the start, on changes.
 - ``agent`` {ns, alive, status}, ``tracker`` {ns, status}, ``scan`` {ns, t, angle_min, angle_increment,
   ranges} (decimated, with ``?scan=true`` only).
 """
@@ -37,7 +39,7 @@ from domain.json_safe import finite
 from evaluation.namespaces import LruMap
 from wire.codecs import Scan
 
-STATE_CHANNELS = ("trial", "pose", "agent", "tracker")  # sent in this order, trail replay after "trial"
+STATE_CHANNELS = ("trial", "pose", "agent", "tracker", "return")  # sent in this order, trail replay after "trial"
 
 
 class _Robot:
@@ -106,6 +108,11 @@ class LiveHub:
     def tracker(self, ns: str, status: dict[str, Any]) -> None:
         with self._lock:
             self._set(ns, "tracker", {"status": finite(status)})
+
+    def returning(self, ns: str, status: dict[str, Any]) -> None:
+        """The robot's drive back to the start (:meth:`evaluation.return_drive.ReturnTrip.status`)."""
+        with self._lock:
+            self._set(ns, "return", finite(status))
 
     def scan(self, ns: str, scan: Scan) -> None:
         step = max(1, math.ceil(len(scan.ranges) / self.scan_beams))

@@ -9,8 +9,8 @@ The bus starts in two steps: building it declares nothing, :meth:`RobotBus.start
 so the listener is complete (its ``bus`` attribute included) before the first callback, which for the
 agents' liveliness history comes at once.
 Decoded messages, with their raw CDR bytes for the trial's message log, go to a :class:`BusListener`.
-The runner never publishes ``cmd_vel``: it sends goals (``goal_pose``) and ``{"command": "stop"}`` to the
-agent, and resets virtual robots through their ``sim/reset`` queryable.
+The runner never publishes ``cmd_vel``: it sends goals (``goal_pose``), ``{"command": "stop"}`` and
+``{"command": "return", ...}`` to the agent, and resets virtual robots through their ``sim/reset`` queryable.
 """
 
 from __future__ import annotations
@@ -170,6 +170,10 @@ class RobotBus:
 
     def send_stop(self, ns: str) -> None:
         self.session.put(keys.agent_control(ns), json.dumps({"command": "stop"}))
+
+    def send_return(self, ns: str, request: dict[str, Any]) -> None:
+        """Ask the agent to drive back to the start (:mod:`evaluation.return_drive`)."""
+        self.session.put(keys.agent_control(ns), json.dumps(request))
 
     def publish_trial_event(self, event: dict[str, Any]) -> None:
         self.session.put(keys.trial_events(), json.dumps(event))

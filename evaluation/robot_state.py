@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from domain.world import World
+from evaluation.return_drive import ReturnTrip
 from evaluation.runner_protocol import RunnerError
 from evaluation.trial_watch import TrialWatch
 from wire import keys
@@ -37,6 +38,7 @@ class RobotState:
     starting: bool = False  # a start is being prepared (reset, store)
     confirmed: bool = False  # an operator confirmed the (real) robot is at the start
     reset_t: float | None = None  # stamp of the virtual robot's last reset event
+    trip: ReturnTrip | None = None  # the drive back to the start in progress
 
     @property
     def name(self) -> str:

@@ -41,6 +41,7 @@ from evaluation.models import Outcome
 from evaluation.namespaces import LruMap, TrackedNamespaces
 from evaluation.outcomes import AGENT_GONE, NO_POSE, OPERATOR_ABORT, SERVICE_STOPPED, TRACKING_LOST, Ending
 from evaluation.pose_trust import Accepted
+from evaluation.return_drive import NoRoute, ReturnTrip, not_at_start
 from evaluation.robot_link import ResetError, RobotBus
 from evaluation.robot_state import RobotState, Seen, jittered_spawn
 from evaluation.runner_config import RunnerConfig
@@ -128,6 +129,9 @@ class Runner:
             robot.poses[source] = Seen(x, y, yaw, t, received)
             if not decisive:
                 return
+            if robot.trip is not None:
+                robot.trip.on_pose(x, y, yaw, t)
+                self.hub.returning(ns, robot.trip.status())
             if watch is not None and watch.paused and not (source == "tracker" and robot.tracker_state == "lost"):
                 self._resume(robot, t, received)
             ending = watch.on_pose(x, y, t, received) if watch is not None else None
@@ -203,6 +207,12 @@ class Runner:
                         log.exception("reading the sessions' robot namespaces failed (retried quietly)")
                     failing = True
             with self._cond:
+                for robot in [r for r in self._robots.values() if r.trip is not None and not r.trip.finished]:
+                    seen = robot.poses.get(source)
+                    robot.trip.on_unseen(time.monotonic() - seen.received if seen else math.inf,
+                                         source == "tracker" and robot.tracker_state == "lost")
+                    if robot.trip.finished:
+                        self._cond.notify_all()
                 for robot in [r for r in self._robots.values() if r.watch is not None]:
                     seen = robot.poses.get(source)
                     now = time.monotonic()
@@ -262,7 +272,7 @@ class Runner:
             self._closing.pop(watch.trial_id, None)
         if done.exception() is not None or self._stopping.is_set():
             return
-        if watch.sim and self.config.auto_continue and watch.ending.outcome in COUNTED:
+        if (watch.sim or self.config.drives_back) and self.config.auto_continue and watch.ending.outcome in COUNTED:
             try:
                 self._pool.submit(self._continue, watch.trial.session_id)
             except RuntimeError:  # the runner closed meanwhile
@@ -272,9 +282,12 @@ class Runner:
         session = self.store.get_session(session_id)
         if session.next_slot is None:
             log.info("session %d has run its whole plan (%d trials)", session_id, session.trials_planned)
-            return
         try:
-            self._start(session, session.next_slot, "runner")
+            if session.next_slot is None:
+                if self.config.drives_back:  # ready for the next session
+                    self.return_to_start(session)
+                return
+            self._start(session, session.next_slot, "runner", drive_back=self.config.drives_back)
         except Exception as exc:  # the chain stops here; the log says why
             log.warning("session %d: next trial not started: %s", session_id, exc)
             self.store.add_event("autorun_stopped", "runner", session_id=session_id, detail={"error": str(exc)})
@@ -304,7 +317,7 @@ class Runner:
                                     reason=OPERATOR_ABORT.reason, note=reason)
 
     def confirm_at_start(self, session: SessionOut, operator: str) -> None:
-        if self.config.sim:
+        if self.config.teleports:
             return  # the runner puts virtual robots at the start itself
         self.track(session.robot_namespace, FIRST_HEARD_WAIT)
         spawn = self._world(session).spawn
@@ -319,6 +332,19 @@ class Runner:
                                   f"{seen.y:.2f}), {off:.2f} m from the start ({spawn.x}, {spawn.y}); place it "
                                   f"within {self.config.start_tolerance} m")
             robot.confirmed = True
+
+    def return_to_start(self, session: SessionOut) -> None:
+        """Drive the session's robot back to the start now (returns once it is there; RunnerError if not)."""
+        world = self._world(session)
+        with self._cond:
+            robot = self._robot(session.robot_namespace)
+            robot.check_idle(self.config.pose_source)
+            robot.starting = True
+        try:
+            self._drive_back(robot, world, session)
+        finally:
+            with self._cond:
+                robot.starting = False
 
     def close(self) -> None:
         self._stopping.set()
@@ -343,22 +369,26 @@ class Runner:
     def _world(self, session: SessionOut) -> World:
         return find_world(session.world, self.worlds_dir)
 
-    def _start(self, session: SessionOut, slot: Slot, actor: str) -> TrialOut:
+    def _start(self, session: SessionOut, slot: Slot, actor: str, drive_back: bool = False) -> TrialOut:
+        """``drive_back``: drive the robot back to the start first (the runner's own follow-up trials)."""
         world, ns = self._world(session), session.robot_namespace
         with self._cond:
             robot = self._robot(ns)
             if self._stopping.is_set():
                 raise RunnerError("the service is stopping")
             robot.check_idle(self.config.pose_source)
-            if not self.config.sim and not robot.confirmed:
-                raise RunnerError(f"confirm that robot '{robot.name}' is back at the start first "
-                                  f"(POST /api/sessions/{session.id}/confirm-start)")
+            if not self.config.teleports and not robot.confirmed and not drive_back:
+                self._check_at_start(robot, world, session)
             robot.starting = True
         try:
-            if self.config.sim:
+            if self.config.teleports:
                 self._reset(robot, world, session, slot)
+            elif drive_back:
+                self._drive_back(robot, world, session)
             with self._cond:
                 start = robot.fresh_pose(self.config.pose_source, self.config.pose_timeout)
+                if not self.config.teleports and not robot.confirmed:
+                    self._check_at_start(robot, world, session)
             trial = self.store.create_trial(session.id, slot, Pose(x=start.x, y=start.y, yaw=start.yaw), actor=actor)
             with self._cond:
                 self._begin(robot, trial, world)
@@ -383,6 +413,47 @@ class Runner:
         problem = robot.not_ready(self.config.pose_source)  # the agent or tracker may have gone meanwhile
         if problem:
             self._interrupt(robot, AGENT_GONE if not robot.agent_alive else TRACKING_LOST, problem)
+
+    def _check_at_start(self, robot: RobotState, world: World, session: SessionOut) -> None:
+        """Without a teleport a trial starts where an operator confirmed the robot, or (driving back) where
+        the decisive pose puts it within the start tolerances."""
+        confirm = f"confirm that robot '{robot.name}' is back at the start (POST /api/sessions/{session.id}/confirm-start)"
+        if not self.config.drives_back:
+            raise RunnerError(confirm + " first")
+        seen = robot.fresh_pose(self.config.pose_source, self.config.pose_timeout)
+        problem = not_at_start(seen.x, seen.y, seen.yaw, world, self.config, f"the {self.config.pose_source} pose")
+        if problem:
+            raise RunnerError(f"robot '{robot.name}' is not at the start: {problem}; {confirm}")
+
+    def _drive_back(self, robot: RobotState, world: World, session: SessionOut) -> None:
+        """Have the robot drive itself back to the start and wait until the decisive pose puts it there;
+        RunnerError (the operator is asked) when a guard stopped it (:mod:`evaluation.return_drive`)."""
+        source, c = self.config.pose_source, self.config
+        with self._cond:
+            seen = robot.fresh_pose(source, c.pose_timeout)
+            if not_at_start(seen.x, seen.y, seen.yaw, world, c, "") is None:
+                return
+            try:
+                trip = robot.trip = ReturnTrip(world, c, (seen.x, seen.y, seen.yaw, seen.t))
+            except NoRoute as exc:
+                trip = None
+                why = str(exc)
+            else:
+                self.bus.send_return(robot.ns, trip.request())
+                self.hub.returning(robot.ns, trip.status())
+                if not self._cond.wait_for(lambda: trip.finished or self._stopping.is_set(),
+                                           c.return_timeout + c.pause_limit + 10.0) or not trip.finished:
+                    trip.stop("the service stopped" if self._stopping.is_set() else "no answer in time")
+                robot.trip, why = None, trip.why
+                self.bus.send_stop(robot.ns)  # arrived or not: hold
+                self.hub.returning(robot.ns, trip.status())
+        if trip is not None and trip.state == "arrived":
+            self.store.add_event("robot_returned", "runner", session_id=session.id, detail=trip.record())
+            return
+        self.store.add_event("return_stopped", "runner", session_id=session.id,
+                             detail=trip.record() if trip is not None else {"why": why})
+        raise RunnerError(f"robot '{robot.name}' did not drive back to the start: {why}; place it there and confirm "
+                          f"(POST /api/sessions/{session.id}/confirm-start), then start the next trial")
 
     def _references(self, robot: RobotState) -> dict[str, Accepted]:
         """Where each source saw the robot as the trial begins: the decisive pose, and the other source's if

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
@@ -27,6 +28,13 @@ class RunnerConfig(FrozenConfig):
     pose_timeout: Positive = 0.5  # s (wall clock) without a pose of pose_source: the trial pauses
     pause_limit: Positive = 5.0  # s (wall clock) a trial may stay paused (no pose, tracker lost) before it is interrupted
     start_tolerance: Positive = 0.3  # m: a real robot confirmed at the start must be this close to the spawn
+    teleport: bool = True  # with sim: reset the virtual robot to the spawn; False: it drives back like a real one
+    return_to_start: bool = False  # a real robot drives itself back to the start after each trial
+    return_controller: Literal["path", "policy"] = "path"  # what drives back (evaluation.return_drive)
+    start_position_tolerance: Positive = 0.10  # m: driven back, a trial starts only this close to the spawn ...
+    start_heading_tolerance: Annotated[float, Field(gt=0, le=math.pi)] = math.radians(15)  # ... and this turned (rad)
+    return_timeout: Positive = 60.0  # s of robot time a drive back may take before the operator is asked
+    return_margin: NonNegative = 0.10  # m inside the arena's bounds the robot's centre must keep while driving back
     jitter: tuple[NonNegative, NonNegative] = (0.05, 0.1)  # m, rad: uniform spread of the virtual robot's reset pose
     seed: int = 0  # jitter seed, combined with the session id and the slot (reproducible per trial)
     reset_tolerance: Positive = 0.1  # m: a fresh pose this close to the reset pose means the reset took
@@ -34,6 +42,16 @@ class RunnerConfig(FrozenConfig):
     auto_continue: bool = True  # with sim: start the session's next planned trial after each valid one
     live_rate: Positive = 15.0  # Hz: most events per robot per client on the live stream
     flush_interval: Positive = 0.1  # s between batched inserts of samples and messages
+
+    @property
+    def teleports(self) -> bool:
+        """The runner resets the (virtual) robot to the start before each trial."""
+        return self.sim and self.teleport
+
+    @property
+    def drives_back(self) -> bool:
+        """The robot drives itself back to the start after each trial, and sessions run unattended."""
+        return self.return_to_start or (self.sim and not self.teleport)
 
     @field_validator("robots")
     @classmethod

@@ -4,6 +4,7 @@ an option left out keeps :class:`evaluation.runner_config.RunnerConfig`'s defaul
 from __future__ import annotations
 
 import argparse
+import math
 
 
 def add_runner_args(parser: argparse.ArgumentParser) -> None:
@@ -11,6 +12,26 @@ def add_runner_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--sim", action="store_true",
                    help="virtual robots: reset each to its spawn (with jitter) before a trial and run whole "
                         "sessions unattended; without it an operator confirms the robot is back at the start")
+    g.add_argument("--no-teleport", dest="teleport", action="store_false",
+                   help="with --sim: don't reset the virtual robot; after each trial it drives back to the start "
+                        "as a real robot does with --return-to-start (how that is tested)")
+    g.add_argument("--return-to-start", action="store_true",
+                   help="after each trial the robot drives itself back to the world's spawn (a route planned around "
+                        "the obstacles, driven by its agent) and the session's next trial starts once the tracker "
+                        "sees it there within --start-pose-tolerance: sessions run unattended. Guarded: it stops "
+                        "and asks the operator when the robot is unseen for --pause-limit, leaves --return-margin, "
+                        "nears an obstacle or takes longer than --return-timeout")
+    g.add_argument("--return-controller", choices=["path", "policy"],
+                   help="what drives back: path (default: a go-to-pose controller along the planned route) or "
+                        "policy (the trained policy to the start, the controller for the last 0.25 m and the turn)")
+    g.add_argument("--start-pose-tolerance", type=float, nargs=2, metavar=("M", "DEG"),
+                   help="driven back, a trial starts only with the robot this close to the spawn and this turned "
+                        "from its heading (default: 0.10 m 15 deg)")
+    g.add_argument("--return-timeout", type=float, metavar="S",
+                   help="seconds of robot time a drive back may take before it stops and asks (default: 60)")
+    g.add_argument("--return-margin", type=float, metavar="M",
+                   help="the robot's centre must stay this far inside the arena's bounds while driving back "
+                        "(default: 0.10 m)")
     g.add_argument("--pose", choices=["tracker", "odom"], default="tracker",
                    help="the pose that decides the outcome (default: tracker; odom: the virtual robot's exact "
                         "pose); the other is stored as a second trajectory source when present")
@@ -45,6 +66,13 @@ def runner_config(args: argparse.Namespace):
     rules = {k: v for k, v in rules.items() if v is not None}
     given = {"jitter": tuple(args.jitter) if args.jitter else None, "seed": args.seed, "live_rate": args.live_rate,
              "pause_limit": args.pause_limit,
+             "return_controller": args.return_controller, "return_timeout": args.return_timeout,
+             "return_margin": args.return_margin,
+             "start_position_tolerance": args.start_pose_tolerance[0] if args.start_pose_tolerance else None,
+             "start_heading_tolerance": math.radians(args.start_pose_tolerance[1]) if args.start_pose_tolerance else None,
              "rules": TrialRules(**rules) if rules else None,
              "robots": tuple(args.robots) if args.robots else None}
-    return RunnerConfig(sim=args.sim, pose_source=args.pose, **{k: v for k, v in given.items() if v is not None})
+    if not args.teleport and not args.sim:
+        raise ValueError("--no-teleport needs --sim (a real robot is never teleported; see --return-to-start)")
+    return RunnerConfig(sim=args.sim, pose_source=args.pose, teleport=args.teleport,
+                        return_to_start=args.return_to_start, **{k: v for k, v in given.items() if v is not None})

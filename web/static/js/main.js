@@ -133,6 +133,8 @@ class Dashboard {
       this.arena.lost(ns, data.status?.state === "lost" ? "the tracker lost it" : null);
     } else if (type === "agent") {
       this.arena.agent(ns, data);
+    } else if (type === "return") {
+      this.trials.returning(data);
     }
   }
 }

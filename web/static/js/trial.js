@@ -41,6 +41,20 @@ export class TrialPanel {
     return this.trials.find((t) => t.state === "running") || null;
   }
 
+  /** The robot's drive back to the start (the live stream's ``return`` event) for the session's robot. */
+  returning(data) {
+    if (this.session && data.ns !== this.session.robot_namespace) return;
+    const node = $("#now-return");
+    node.dataset.state = data.state;
+    if (data.state === "driving") {
+      node.textContent = `driving back: ${num(data.distance)} m, ${num(data.heading_error_deg, 0)}° from the start`;
+    } else if (data.state === "arrived") {
+      node.textContent = `back at the start (${num(data.distance, 3)} m, ${num(data.heading_error_deg, 0)}°)`;
+    } else {
+      node.textContent = `stopped: ${data.why}. Place the robot at the start, press "Robot is at start", then start the next trial.`;
+    }
+  }
+
   /** Reload the session list; ``selectId`` picks one (default: keep the current one, else the newest). */
   async loadSessions(selectId = null) {
     const keep = selectId ?? this.session?.id ?? null;
