@@ -78,13 +78,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     asub = a.add_subparsers(dest="agent_command", metavar="AGENT_COMMAND", required=True)
     r = asub.add_parser("run", help="drive a robot over Zenoh with a trained model",
                         description="Subscribes scan, pose and goal_pose; publishes one cmd_vel per scan. Holds "
-                                    "(zero Twist) on stale scan or pose (> 0.5 s), no goal, goal reached, "
+                                    "(zero Twist) on a stale scan (> 0.5 s) or pose (> 0.3 s), no goal, goal reached, "
                                     "tracker lost, and on exit.")
     r.add_argument("--model", required=True, help="model file, run directory or shipped name (e.g. ddqn_stage2)")
     r.add_argument("--namespace", default="", help="robot namespace, e.g. tb3_1 (default: none)")
     r.add_argument("--pose", choices=["tracker", "odom"], default="tracker",
                    help="pose source: the overhead tracker's tracked_pose, or odom (simulation) (default tracker)")
-    r.add_argument("--max-age", type=float, default=0.5, help="hold when scan or pose is older than this, s (default 0.5)")
+    r.add_argument("--max-age", type=float, default=0.5, help="hold when the scan is older than this, s (default 0.5)")
+    r.add_argument("--pose-max-age", type=float, default=0.3,
+                   help="hold when the pose is older than this, s (default 0.3: the tracker publishes at the camera's "
+                        "30 Hz, so a stalled tracker stops the robot within about 0.35 s)")
     r.add_argument("--world", help="the arena it drives in (shipped name or YAML): goals outside its bounds are "
                                    "refused (default: any goal within 100 m of the origin)")
     add_zenoh_args(r)

@@ -4,8 +4,8 @@
 state with their arrival times and turns them into one command. It builds the 26-float state with the
 same definitions as the simulator (:func:`domain.scan.observation_ranges` for the ranges,
 ``domain.task.observe`` for the rest), so training and deployment share one observation.
-It holds (zero Twist) when the scan or pose is older than ``max_age`` seconds of
-local (monotonic) time, when there is no goal, once the goal is reached, and while the tracker reports
+It holds (zero Twist) when the scan is older than ``max_age`` or the pose older than
+``pose_max_age`` seconds of local (monotonic) time, when there is no goal, once the goal is reached, and while the tracker reports
 "lost". It refuses goals outside ``goal_bounds`` (and non-finite ones), keeping the goal it had: a goal at
 (1e308, 1e308) would otherwise be driven towards, in circles, forever. Freshness is judged by arrival time,
 not message stamps, so clock offsets between machines and a simulator running faster than real time cannot
@@ -71,9 +71,10 @@ class LivePolicy:
     """Thread-safe holder of the latest inputs; :meth:`decide` is called on every new scan."""
 
     def __init__(self, model: QModel, task, max_age: float = 0.5, use_tracker: bool = True, clock=time.monotonic,
-                 goal_bounds: Bounds = GOAL_BOUNDS):
+                 goal_bounds: Bounds = GOAL_BOUNDS, pose_max_age: float | None = None):
         check_model(model, task)
         self.model, self.task, self.max_age, self.use_tracker, self.clock = model, task, max_age, use_tracker, clock
+        self.pose_max_age = max_age if pose_max_age is None else pose_max_age  # poses come at 30 Hz, scans at 5
         self.goal_bounds = goal_bounds
         self.reduction = reduction_of(model)
         self._lock = threading.Lock()
@@ -152,9 +153,18 @@ class LivePolicy:
         with self._lock:
             if self.use_tracker and self.tracker_lost:
                 return None, "tracker lost"
-            if self.pose is None or now - self.pose[0] > self.max_age:
+            if self.pose is None or now - self.pose[0] > self.pose_max_age:
                 return None, "no pose" if self.pose is None else "pose stale"
             return self.pose[1], ""
+
+    def stale(self) -> bool:
+        """An input that :meth:`decide` drives on has gone stale (or the tracker lost the robot) since it was
+        fresh: the watchdog re-decides at once instead of waiting for the next scan."""
+        now = self.clock()
+        with self._lock:
+            return ((self.use_tracker and self.tracker_lost)
+                    or self.scan is not None and now - self.scan[0] > self.max_age
+                    or self.pose is not None and now - self.pose[0] > self.pose_max_age)
 
     # --- the decision ----------------------------------------------------------------------------------
     def _hold(self, reason: str, distance: float | None = None) -> Decision:
@@ -170,7 +180,7 @@ class LivePolicy:
                 return self._hold("tracker lost")
             if scan is None or now - scan[0] > self.max_age:
                 return self._hold("no scan" if scan is None else "scan stale")
-            if pose is None or now - pose[0] > self.max_age:
+            if pose is None or now - pose[0] > self.pose_max_age:
                 return self._hold("no pose" if pose is None else "pose stale")
             distance = math.hypot(goal[0] - pose[1][0], goal[1] - pose[1][1])
             if self.goal_reached or distance < self.task.goal_radius:

@@ -3,11 +3,12 @@
 Subscribes ``scan``, the pose (``tracked_pose`` from the overhead tracker, or ``odom`` in simulation),
 ``goal_pose`` and, with the tracker, its JSON status; publishes one ``cmd_vel`` per scan, held to the
 Burger's limits (:func:`domain.robot.clamp_twist`) whatever the model's actions ask. A watchdog tick
-(10 Hz) re-decides when scans stop coming, so the robot is told to stop within about ``max_age`` + 0.1 s of
-its last fresh input. Asked to (``{"command": "return"}`` on ``arena/NS/agent/control``) it drives back to
-the start instead (:mod:`agent.return_drive`), steering on every pose. It holds a liveliness token
-(``arena/NS/agent/alive``) and publishes a JSON status on
-``arena/NS/agent/status`` at least twice a second. On SIGINT/SIGTERM it sends a zero Twist and closes.
+(20 Hz) re-decides when scans stop coming or an input it drives on goes stale, so the robot is told to stop
+within about ``--pose-max-age`` (0.3 s) + 0.05 s of its last pose and ``--max-age`` + 0.05 s of its last scan.
+Asked to (``{"command": "return"}`` on ``arena/NS/agent/control``) it drives back to the start instead
+(:mod:`agent.return_drive`), steering on every pose. It holds a liveliness token (``arena/NS/agent/alive``)
+and publishes a JSON status on ``arena/NS/agent/status`` at least twice a second.
+On SIGINT/SIGTERM it sends a zero Twist and closes.
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ from wire.subscriber import MALFORMED, decode_json, subscribe
 
 log = logging.getLogger(__name__)
 
-WATCHDOG_PERIOD = 0.1  # s
+WATCHDOG_PERIOD = 0.05  # s
+REDECIDE_AFTER = 0.2  # s without a decision (no scans): the watchdog decides
 STATUS_PERIOD = 0.5    # s
 
 
@@ -140,7 +142,7 @@ class AgentNode:
     def tick(self) -> None:
         """Watchdog: without fresh scans nobody calls :meth:`_act`; re-decide (and so stop) from here."""
         now = time.monotonic()
-        if now - self.last_decided >= WATCHDOG_PERIOD * 2:
+        if now - self.last_decided >= REDECIDE_AFTER or (not self.last.holding and self.policy.stale()):
             self._act(now)
         elif now - self.last_status >= STATUS_PERIOD:
             with self._lock:
@@ -193,8 +195,8 @@ def run_agent(args: argparse.Namespace) -> int:
     from wire.options import zenoh_options
     from wire.session import open_session
 
-    if not args.max_age > 0:
-        raise ValueError(f"--max-age must be > 0, got {args.max_age}")
+    if not (args.max_age > 0 and args.pose_max_age > 0):
+        raise ValueError(f"--max-age and --pose-max-age must be > 0, got {args.max_age}, {args.pose_max_age}")
     configure_torch_for_cpu(1)
     model = load_model(args.model)
     bounds = {}
@@ -203,6 +205,7 @@ def run_agent(args: argparse.Namespace) -> int:
 
         bounds = {"goal_bounds": load_world(args.world).bounds}
     policy = LivePolicy(model, task_config(model.metadata.get("task", "paper")), max_age=args.max_age,
+                        pose_max_age=args.pose_max_age,
                         use_tracker=args.pose == "tracker", **bounds)
     shutdown = Shutdown()
     session = open_session(zenoh_options(args))

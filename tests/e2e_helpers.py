@@ -3,9 +3,14 @@ waits are helpers.wait_until with ``check=pipe.check_alive``, so they fail at on
 
 from __future__ import annotations
 
+import queue
+import time
+
 from helpers import wait_until
 
 from arena.pipeline import Pipeline
+from wire import codecs, keys
+from wire.subscriber import subscribe
 
 
 def start_next_trial(pipe: Pipeline, session_id: int, timeout: float = 60.0) -> dict:
@@ -31,3 +36,23 @@ def finished_trials(pipe: Pipeline, session_id: int) -> list[dict] | None:
     if pipe.api.get(f"/api/sessions/{session_id}")["next_slot"] is None and all(t["outcome"] for t in trials):
         return trials
     return None
+
+
+def command_inbox(session, ns: str) -> queue.Queue:
+    """(receive time, v, w) of every cmd_vel robot ``ns`` gets."""
+    inbox: queue.Queue = queue.Queue()
+    subscribe(session, keys.cmd_vel(ns), codecs.decode_twist, lambda k, t: inbox.put((time.monotonic(), *t)))
+    return inbox
+
+
+def first_stop_after(inbox: queue.Queue, t0: float, timeout: float = 3.0) -> float:
+    """Seconds from ``t0`` to the first zero Twist received after it."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            t, v, w = inbox.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        if t >= t0 and v == 0.0 and w == 0.0:
+            return t - t0
+    raise AssertionError("the robot was never told to stop")

@@ -229,6 +229,24 @@ def test_holds_until_every_input_is_fresh_then_drives(tmp_path):
     assert d.reason == "pose stale" and (d.linear, d.angular) == (0.0, 0.0)
 
 
+def test_the_pose_goes_stale_sooner_than_the_scan_and_the_watchdog_is_told(tmp_path):
+    """Poses come at the camera's 30 Hz, scans at 5 Hz: a stalled tracker must stop the robot sooner than a
+    scan's age could tell; stale() is what makes the agent's watchdog decide between scans."""
+    world = load_world("stage1")
+    clock = Clock()
+    policy = LivePolicy(constant_action_model(tmp_path / "m.pt", 3), TaskConfig.paper(), max_age=0.5, clock=clock,
+                        pose_max_age=0.3)
+    policy.on_goal(codecs.Pose2DStamped(1.0, 1.0, 0.0, 0.0, frame_id="map"))
+    policy.on_scan(wire_scan(world, (0, 0, 0)))
+    policy.on_pose(0.0, 0.0, 0.0)
+    assert policy.decide().state == "driving" and not policy.stale()
+    clock.t += 0.25
+    assert policy.decide().state == "driving" and not policy.stale()
+    clock.t += 0.1
+    assert policy.stale() and policy.decide().reason == "pose stale"
+    assert policy.pose_now() == (None, "pose stale")
+
+
 def test_tracker_lost_and_goal_reached_hold_the_robot(tmp_path):
     world = load_world("stage1")
     policy = LivePolicy(constant_action_model(tmp_path / "m.pt", 2), TaskConfig.paper(), clock=Clock())

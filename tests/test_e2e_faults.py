@@ -3,16 +3,14 @@ what happens to the robot and to the trial when a part dies, and whether the ses
 
 from __future__ import annotations
 
-import queue
 import time
 
 import pytest
+from e2e_helpers import command_inbox, first_stop_after
 from helpers import free_port, shipped_model, wait_until
 
 from arena.pipeline import Pipeline
-from wire import codecs, keys
 from wire.session import open_session
-from wire.subscriber import subscribe
 
 NS = "tb3_1"
 
@@ -21,13 +19,6 @@ NS = "tb3_1"
 def pipe(zenoh_ports, tmp_path):
     with Pipeline(tmp_path / "data", port=free_port()) as p:
         yield p
-
-
-def _commands(session) -> queue.Queue:
-    """(receive time, v, w) of every cmd_vel the robot gets."""
-    inbox: queue.Queue = queue.Queue()
-    subscribe(session, keys.cmd_vel(NS), codecs.decode_twist, lambda k, t: inbox.put((time.monotonic(), *t)))
-    return inbox
 
 
 def _start_trial(pipe: Pipeline, world: str = "stage1") -> dict:
@@ -53,19 +44,6 @@ def _outcome(pipe: Pipeline, trial_id: int, timeout: float = 10.0) -> dict:
     return wait_until(ended, timeout, f"trial {trial_id} to be ended", period=0.1)
 
 
-def _first_stop_after(inbox: queue.Queue, t0: float, timeout: float = 3.0) -> float:
-    """Seconds from ``t0`` to the first zero Twist received after it."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            t, v, w = inbox.get(timeout=0.1)
-        except queue.Empty:
-            continue
-        if t >= t0 and v == 0.0 and w == 0.0:
-            return t - t0
-    raise AssertionError("the robot was never told to stop")
-
-
 def test_tracker_killed_the_robot_is_stopped_within_half_a_second_and_the_trial_is_marked(pipe):
     """Proves: losing the pose source mid-trial stops the robot at once and the trial is not continued."""
     model = shipped_model("ddqn_stage1")
@@ -74,13 +52,13 @@ def test_tracker_killed_the_robot_is_stopped_within_half_a_second_and_the_trial_
     pipe.start_agent(model, pose="tracker")
     watcher = open_session()
     try:
-        inbox = _commands(watcher)
+        inbox = command_inbox(watcher, NS)
         session = _start_trial(pipe)
         trial = _running_trial(pipe, session["id"])
         time.sleep(1.5)  # driving
         killed = time.monotonic()
         pipe.group.kill(pipe.live.pop("tracker"))
-        assert _first_stop_after(inbox, killed) <= 0.5
+        assert first_stop_after(inbox, killed) <= 0.5
         ended = _outcome(pipe, trial["id"])
         assert ended["outcome"] == "interrupted"
         reasons = [e["detail"] for e in pipe.api.get(f"/api/trials/{trial['id']}/events") if e["kind"] == "trial_interrupted"]
