@@ -7,8 +7,8 @@ will check the arrival against, and the controller:
 
 * ``path``: :class:`GoToPose`, a plain go-to-pose controller along the waypoints: turn on the spot towards
   the next waypoint, drive to it steering proportionally (slowing down near the last one), then turn on the
-  spot to the start heading. It aims at half the service's tolerances, so tracker noise at the edge of them
-  cannot make the arrival flicker.
+  spot to the start heading. It aims well inside the service's tolerances (30 % of the distance, half the
+  heading), so tracker noise at the edge of them cannot make the arrival flicker.
 * ``policy``: the trained policy drives to the start point as to a goal (it avoids what its laser sees, but
   stops within its goal radius, 0.25 m), then :class:`GoToPose` does the last straight approach and the turn.
 
@@ -29,7 +29,7 @@ ANGULAR = 1.0  # rad/s at most while turning
 MIN_ANGULAR = 0.2  # rad/s: slower turns stall on a real Burger's motors
 TURN_FIRST = 0.5  # rad: a bearing error beyond this turns on the spot before driving
 WAYPOINT_REACHED = 0.10  # m: an intermediate waypoint counts as passed this close
-AIM = 0.5  # of the service's tolerances: where the controller aims
+AIM = (0.3, 0.5)  # of the service's (position, heading) tolerances: where the controller aims
 
 
 def wrap(angle: float) -> float:
@@ -74,7 +74,7 @@ class GoToPose:
 
     def __init__(self, path: tuple[tuple[float, float], ...], yaw: float, tolerance: tuple[float, float]) -> None:
         self.path, self.yaw = path, yaw
-        self.position_aim, self.heading_aim = AIM * tolerance[0], AIM * tolerance[1]
+        self.position_aim, self.heading_aim = AIM[0] * tolerance[0], AIM[1] * tolerance[1]
         self.tolerance = tolerance
         self.next = 0  # index of the waypoint driven to
         self.phase = "turning"

@@ -5,8 +5,10 @@ to drive back (``{"command": "return", ...}`` on ``arena/NS/agent/control``; the
 :mod:`agent.return_drive` drives) along a route planned around the world's obstacles
 (:func:`domain.route.plan_route`), and follows the drive here on the decisive pose:
 
-* arrived: the pose stays within ``start_position_tolerance`` and ``start_heading_tolerance`` of the world's
-  spawn for ``SETTLE`` seconds of robot time; the next trial then starts (it checks the pose again);
+* arrived: the robot stands (moving under ``STILL`` m and ``STILL_YAW``) within ``start_position_tolerance``
+  and ``start_heading_tolerance`` of the world's spawn for ``SETTLE`` seconds of robot time, so a robot still
+  turning or rolling through the tolerance does not count; the next trial then starts (it checks the pose
+  again);
 * stopped, and the operator asked (event ``return_stopped``, the live ``return`` channel): the robot left
   the arena's bounds shrunk by ``return_margin`` (farther than where it began, which a trial may have ended
   near the edge), came closer to an obstacle than the footprint rule allows (or than it began), the drive
@@ -26,7 +28,8 @@ from domain.route import NoRoute, plan_route
 from domain.world import World
 from evaluation.runner_config import RunnerConfig
 
-SETTLE = 0.5  # s of robot time within the tolerances before the robot counts as back
+SETTLE = 0.5  # s of robot time standing within the tolerances before the robot counts as back
+STILL, STILL_YAW = 0.01, math.radians(2)  # m, rad: moving less than this from where the settling began is standing
 EDGE_SLACK = 0.02  # m the robot may get farther outside the margin than it began before the drive stops
 CLOSER_SLACK = 0.01  # m closer to an obstacle than it began (when it began inside the footprint margin)
 
@@ -61,7 +64,7 @@ class ReturnTrip:
         self.began = time.monotonic()
         self.state = "driving"  # driving | arrived | stopped
         self.why = ""
-        self.within_since: float | None = None
+        self.within_since: tuple[float, float, float, float] | None = None  # stamp, x, y, yaw where settling began
         self.start_outside = self._outside(x, y)
         self.start_clearance = world.clearance(x, y)
         self.x, self.y, self.yaw = start[:3]
@@ -99,8 +102,11 @@ class ReturnTrip:
         elif t - self.t0 > self.config.return_timeout:
             self.stop(f"not back after {t - self.t0:.0f} s (limit {self.config.return_timeout} s)")
         elif not_at_start(x, y, yaw, self.world, self.config, "") is None:
-            self.within_since = t if self.within_since is None else self.within_since
-            if t - self.within_since >= SETTLE:
+            since = self.within_since
+            if (since is None or math.hypot(x - since[1], y - since[2]) > STILL
+                    or abs(math.remainder(yaw - since[3], math.tau)) > STILL_YAW):
+                self.within_since = (t, x, y, yaw)
+            elif t - since[0] >= SETTLE:
                 self.state = "arrived"
         else:
             self.within_since = None

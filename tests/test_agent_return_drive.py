@@ -69,11 +69,11 @@ def _drive(go: GoToPose, pose, seconds: float = 90.0, dt: float = 1 / 30, world=
 
 
 @pytest.mark.parametrize("start", [(1.2, -0.7, 0.0), (-1.5, 1.5, math.pi), (0.3, 0.0, 0.0), (0.02, 0.01, 2.5)])
-def test_the_controller_stops_within_half_the_tolerances(start):
+def test_the_controller_stops_well_inside_the_tolerances(start):
     go = GoToPose(((0.0, 0.0),), 0.0, (0.10, math.radians(15)))
     (x, y, yaw), _ = _drive(go, start)
     assert go.phase == "done"
-    assert math.hypot(x, y) <= 0.05 and abs(math.remainder(yaw, math.tau)) <= math.radians(7.5)
+    assert math.hypot(x, y) <= 0.03 and abs(math.remainder(yaw, math.tau)) <= math.radians(7.5)
 
 
 def test_the_controller_follows_the_route_clear_of_the_obstacles():
@@ -81,7 +81,7 @@ def test_the_controller_follows_the_route_clear_of_the_obstacles():
     route = plan_route(STAGE2, start[:2], (0.0, 0.0))
     go = GoToPose(tuple(route), 0.0, (0.10, math.radians(15)))
     (x, y, _), nearest = _drive(go, start, world=STAGE2)
-    assert go.phase == "done" and math.hypot(x, y) <= 0.05
+    assert go.phase == "done" and math.hypot(x, y) <= 0.03
     assert nearest >= ROUTE_CLEARANCE - 0.05 > FOOTPRINT_RADIUS
 
 

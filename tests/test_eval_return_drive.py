@@ -34,17 +34,18 @@ def test_the_request_names_the_start_the_route_and_the_tolerances():
     assert request["tolerance"] == [0.10, pytest.approx(math.radians(15))] and request["controller"] == "path"
 
 
-def test_arrival_is_half_a_second_within_the_tolerances():
+def test_arrival_is_half_a_second_standing_within_the_tolerances():
     trip = ReturnTrip(STAGE2, CONFIG, (0.5, 0.0, 0.0, 10.0))
     trip.on_pose(0.05, 0.0, 0.1, 20.0)
-    trip.on_pose(0.04, 0.0, 0.1, 20.3)
+    trip.on_pose(0.045, 0.0, 0.1, 20.3)
     assert not trip.finished
     trip.on_pose(0.2, 0.0, 0.1, 20.4)  # out again: the half second starts over
-    trip.on_pose(0.03, 0.0, 0.1, 20.5)
-    trip.on_pose(0.03, 0.0, 0.1, 20.9)
+    for k, yaw in enumerate((0.25, 0.2, 0.15, 0.1)):  # within the tolerances, but still turning
+        trip.on_pose(0.03, 0.0, yaw, 20.5 + 0.2 * k)
     assert not trip.finished
-    trip.on_pose(0.03, 0.0, 0.1, 21.0)
-    assert trip.state == "arrived" and trip.record()["time"] == pytest.approx(11.0)
+    trip.on_pose(0.03, 0.0, 0.1, 21.2)
+    trip.on_pose(0.032, 0.0, 0.1, 21.6)
+    assert trip.state == "arrived" and trip.record()["time"] == pytest.approx(11.6)
 
 
 @pytest.mark.parametrize("pose, why", [
