@@ -39,6 +39,7 @@ class RobotState:
     confirmed: bool = False  # an operator confirmed the (real) robot is at the start
     reset_t: float | None = None  # stamp of the virtual robot's last reset event
     trip: ReturnTrip | None = None  # the drive back to the start in progress
+    halted: str = ""  # the virtual robot stands until reset: "collision" or "out_of_bounds" ("" when it may move)
 
     @property
     def name(self) -> str:

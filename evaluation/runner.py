@@ -177,6 +177,9 @@ class Runner:
             robot = self._robot(ns, ask_alive=False)
             robot.agent_alive = alive
             self.hub.agent(ns, alive=alive)
+            if not alive and robot.trip is not None:
+                robot.trip.stop(f"the agent went away (liveliness token {keys.agent_alive(ns)} disappeared)")
+                self._cond.notify_all()
             if not alive and robot.watch is not None:
                 self._interrupt(robot, AGENT_GONE, f"the agent of '{robot.name}' went away (liveliness token "
                                 f"{keys.agent_alive(ns)} disappeared)")
@@ -188,8 +191,16 @@ class Runner:
     def on_sim_event(self, ns: str, event: dict[str, Any]) -> None:
         if event.get("type") == "reset" and isinstance(event.get("t"), (int, float)):
             with self._cond:
-                self._robot(ns).reset_t = float(event["t"])
+                robot = self._robot(ns)
+                robot.reset_t, robot.halted = float(event["t"]), ""
                 self._cond.notify_all()
+        elif event.get("type") in ("collision", "out_of_bounds"):
+            with self._cond:
+                robot = self._robot(ns)
+                robot.halted = event["type"]  # the virtual robot stands until reset: it cannot drive back
+                if robot.trip is not None:
+                    robot.trip.stop(f"the virtual robot stopped on {robot.halted} and stays until reset")
+                    self._cond.notify_all()
 
     def _watch_poses(self) -> None:
         """Pause trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds); interrupt
@@ -433,12 +444,13 @@ class Runner:
             seen = robot.fresh_pose(source, c.pose_timeout)
             if not_at_start(seen.x, seen.y, seen.yaw, world, c, "") is None:
                 return
+            trip, why = None, f"the virtual robot stopped on {robot.halted} and stays until reset"
             try:
-                trip = robot.trip = ReturnTrip(world, c, (seen.x, seen.y, seen.yaw, seen.t))
+                if not robot.halted:
+                    trip = robot.trip = ReturnTrip(world, c, (seen.x, seen.y, seen.yaw, seen.t))
             except NoRoute as exc:
-                trip = None
                 why = str(exc)
-            else:
+            if trip is not None:
                 self.bus.send_return(robot.ns, trip.request())
                 self.hub.returning(robot.ns, trip.status())
                 if not self._cond.wait_for(lambda: trip.finished or self._stopping.is_set(),
