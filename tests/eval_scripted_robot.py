@@ -29,14 +29,16 @@ class ScriptedRobot:
     """``behaviour``: drive (to the goal), away (out of the arena), stay (until the timeout), crash (a scan
     range of 0.1 m after ``after`` steps, from a scanner whose range_min is 0.05 m), vanish (liveliness token
     gone after ``after`` steps), lose (tracker status lost after ``after`` steps), mute (no more poses after
-    ``after`` steps), wall (straight ahead along its heading, whatever the goal, until its footprint touches
-    an obstacle of ``real_world``; there it stands, still commanding forward, as the virtual robot does).
-    The wall robot publishes LDS-01 scans of ``real_world`` as the driver does: 0.0 under 0.12 m."""
+    ``after`` steps), hiccup (no poses for the ``hiccup`` steps after ``after``, standing still as an agent
+    holds on a stale pose, then on to the goal), wall (straight ahead along its heading, whatever the goal,
+    until its footprint touches an obstacle of ``real_world``; there it stands, still commanding forward, as
+    the virtual robot does). The wall robot publishes LDS-01 scans of ``real_world`` as the driver does: 0.0 under 0.12 m."""
 
     def __init__(self, ns: str, behaviour: str = "drive", *, speed: float = 5.0, velocity: float = 0.5,
                  start: tuple[float, float, float] = (0.0, 0.0, 0.0), after: int = 5,
-                 real_world: World | None = None) -> None:
+                 real_world: World | None = None, hiccup: int = 0) -> None:
         self.ns, self.behaviour, self.speed, self.velocity, self.after = ns, behaviour, speed, velocity, after
+        self.hiccup = hiccup
         if behaviour == "wall" and real_world is None:
             raise ValueError("the wall robot needs the real_world it drives in")
         self.real_world = real_world
@@ -87,7 +89,8 @@ class ScriptedRobot:
             if driving:
                 self.steps += 1
                 gx, gy = self.goal if self.behaviour != "away" else (self.x + 10.0, self.y)
-                moving = self.behaviour in ("drive", "away", "wall")
+                muted = self.behaviour == "hiccup" and self.after < self.steps <= self.after + self.hiccup
+                moving = self.behaviour in ("drive", "away", "wall") or (self.behaviour == "hiccup" and not muted)
                 if self.behaviour == "wall":
                     self._push(dt)
                 elif moving:
@@ -97,7 +100,8 @@ class ScriptedRobot:
                 out.append((keys.cmd_vel(self.ns), codecs.encode_twist(0.15 if moving else 0.0, 0.0)))
                 self.commands += 1
             late = driving and self.steps > self.after
-            if not (self.behaviour == "mute" and late):
+            hiccup = self.behaviour == "hiccup" and driving and self.after < self.steps <= self.after + self.hiccup
+            if not (self.behaviour == "mute" and late) and not hiccup:
                 out.append((keys.tracked_pose(self.ns), codecs.encode_pose_stamped(self.x, self.y, self.yaw, self.t)))
                 out.append((keys.odom(self.ns), codecs.encode_odom(self.x, self.y, self.yaw, 0.15, 0.0, self.t)))
                 self.published["tracker"].append(self.t)

@@ -250,3 +250,17 @@ def test_simulated_session_runs_its_whole_plan_unattended(store, make_runner, ro
         (0, 0, "success"), (1, 0, "success"), (0, 1, "success"), (1, 1, "success")]
     assert len(robot.resets) == 4 and len({(r["x"], r["y"], r["yaw"]) for r in robot.resets}) == 4
     assert sum(e.kind == "robot_reset" for e in store.events(session_id=session.id)) == 4
+
+
+def test_a_hiccup_of_the_pose_pauses_the_trial_which_then_ends_by_the_rules(store, make_runner, robots):
+    """No pose for 1 s of wall clock (5 s of robot time) mid-trial: the trial pauses instead of being
+    interrupted, its clock stopped, and ends with success; the pause is logged and reported beside the time."""
+    runner = make_runner(sim=True)
+    robots("tb3_1", "hiccup", velocity=1.0, after=5, hiccup=50)  # 50 steps of 0.02 s wall, 0.1 s robot time
+    trial = finished(store, start(runner, new_session(store, "tb3_1")).id)
+    assert trial.outcome == "success" and reason_of(store, trial.id) == "goal_reached"
+    [pause] = [e.detail for e in store.events(trial_id=trial.id) if e.kind == "trial_paused"]
+    assert pause["why"] == "no_pose" and 4.9 <= pause["paused"] <= 5.3, pause
+    assert 0.0 < pause["wall"] < 2.0, "noticed after pose_timeout (0.5 s) of the 1 s hiccup (longer when loaded)"
+    assert trial.paused_time == pytest.approx(pause["paused"])
+    assert 1.8 <= trial.episode_time <= 2.1, "the same episode time as without the hiccup"
