@@ -10,8 +10,9 @@ import math
 def add_runner_args(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("trials", "how the trial runner drives and judges trials")
     g.add_argument("--sim", action="store_true",
-                   help="virtual robots: reset each to its spawn (with jitter) before a trial and run whole "
-                        "sessions unattended; without it an operator confirms the robot is back at the start")
+                   help="virtual robots: reset each to its spawn (with jitter) before a trial (unless --no-teleport) "
+                        "and run whole sessions unattended; without it an operator confirms the robot is back at "
+                        "the start (or, with --return-to-start, the robot drives back itself)")
     g.add_argument("--no-teleport", dest="teleport", action="store_false",
                    help="with --sim: don't reset the virtual robot; after each trial it drives back to the start "
                         "as a real robot does with --return-to-start (how that is tested)")

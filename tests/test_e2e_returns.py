@@ -21,7 +21,8 @@ from wire.session import open_session
 from wire.subscriber import decode_json, subscribe
 
 NS = "tb3_1"
-NEAR_GOALS = [[0.9, 0.9], [-0.9, 0.9], [-0.9, -0.9], [0.9, -0.9]]  # 1.27 m from the spawn: a CI-sized session
+# 1.27 m from the spawn: a CI-sized session
+NEAR_GOALS = [{"x": x, "y": y} for x, y in ((0.9, 0.9), (-0.9, 0.9), (-0.9, -0.9), (0.9, -0.9))]
 
 
 @pytest.fixture
@@ -68,6 +69,7 @@ def test_without_teleport_the_robot_drives_back_and_the_session_runs_to_the_end_
     watcher = open_session()
     try:
         truth = Truth(watcher, load_world("stage1"))
+        wait_until(lambda: truth.latest, 20, "the simulator's truth", period=0.1, check=pipe.check_alive)
         session = pipe.api.post("/api/sessions", {"name": "returns", "world": "stage1", "algorithm": "ddqn",
                                                   "robot_namespace": NS, "goals": NEAR_GOALS, "trials_per_goal": 1})
         start_next_trial(pipe, session["id"])
