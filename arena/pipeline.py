@@ -161,6 +161,8 @@ class Pipeline:
                     self.api.start_trial(session.id)
                 except ApiError as exc:
                     print(f"    next trial not started yet: {exc}", flush=True)
+                    if exc.status_code == 409 and "not at the start" in str(exc):
+                        self._ask_return(session.id)  # (arena serve --no-teleport) as an operator would
                 restarts, idle_since = restarts + 1, None
             time.sleep(0.5)
         raise TimeoutError(f"session {name!r} did not finish in time ({done}/{planned} trials)")
@@ -181,6 +183,12 @@ class Pipeline:
 
     def _running(self, session_id: int) -> bool:
         return any(t.outcome is None for t in self.api.session_trials(session_id))
+
+    def _ask_return(self, session_id: int) -> None:
+        try:
+            self.api.post(f"/api/sessions/{session_id}/return", {"operator": "arena demo"})
+        except ApiError as exc:
+            print(f"    drive back not started: {exc}", flush=True)
 
     def _returning(self) -> bool:
         """The robot is driving itself back to the start (``arena serve --no-teleport``)."""

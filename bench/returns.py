@@ -335,6 +335,11 @@ def main() -> None:
         return
     returns = simulate(args)
     print(summary(returns, config))
+    touching = sum(r.outcome == "contact" for r in returns) // max(1, len(args.controllers.split(",")))
+    print(f"\n{touching} trial(s) ended touching an obstacle (no return: the operator is asked).")
+    for r in returns:
+        if r.outcome in ("stopped", "no route", "collision"):
+            print(f"- {r.controller} in {r.world}: {r.outcome} {r.why}".rstrip())
     print(f"\n{time.perf_counter() - start:.0f} s; `bench/returns.py --model {args.model} --trials {args.trials} "
           f"--controllers {args.controllers} --seed {args.seed}`")
 

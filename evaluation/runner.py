@@ -344,6 +344,21 @@ class Runner:
                                   f"within {self.config.start_tolerance} m")
             robot.confirmed = True
 
+    def request_return(self, session: SessionOut) -> None:
+        """An operator asks for a drive back now (the API's worker thread: returns at once)."""
+        if not self.config.drives_back:
+            raise RunnerError("this service does not drive robots back; start it with --return-to-start (or --sim "
+                              "--no-teleport)")
+        with self._cond:
+            self._robot(session.robot_namespace).check_idle(self.config.pose_source)
+        self._pool.submit(self._requested_return, session)
+
+    def _requested_return(self, session: SessionOut) -> None:
+        try:
+            self.return_to_start(session)
+        except Exception as exc:  # logged as return_stopped where it was a drive; the log says the rest
+            log.warning("session %d: drive back not done: %s", session.id, exc)
+
     def return_to_start(self, session: SessionOut) -> None:
         """Drive the session's robot back to the start now (returns once it is there; RunnerError if not)."""
         world = self._world(session)

@@ -93,6 +93,8 @@ def test_without_teleport_the_robot_drives_back_and_the_session_runs_to_the_end_
         assert off <= 0.10 and turn <= math.radians(15)
     for detail in (e["detail"] for e in events if e["kind"] == "robot_returned"):
         assert detail["waypoints"] == 1 and 3.0 < detail["time"] < 40.0  # straight back in an empty arena
+    asked = pipe.api.post(f"/api/sessions/{session['id']}/return", {"operator": "tester"})  # already there: at once
+    assert asked["kind"] == "return_requested"
 
 
 def test_a_stalled_tracker_pauses_the_trial_which_then_ends_normally(pipe):

@@ -264,3 +264,25 @@ def test_dashboard_is_served_at_the_root_when_present(tmp_path, store, client):
     assert "arena dashboard" in c.get("/").text
     assert c.get("/api/health").json()["status"] == "ok"
     assert "swagger" in client(store, tmp_path).get("/").text.lower()  # without a dashboard: the API docs
+
+
+def test_a_drive_back_is_asked_of_runners_that_drive_robots_back(tmp_path, store, client):
+    class ReturningRunner(StoreRunner):
+        def request_return(self, session: SessionOut) -> None:
+            if self.refuse:
+                raise RunnerError(self.refuse)
+            self.calls.append(("return", session.id))
+
+    runner = ReturningRunner(store)
+    c = client(store, tmp_path, runner)
+    sid = create_session(c)["id"]
+    assert c.post(f"/api/sessions/{sid}/return", json={}).status_code == 401
+    event = c.post(f"/api/sessions/{sid}/return", json={"operator": "ana"}, headers=AUTH)
+    assert event.status_code == 202 and event.json()["kind"] == "return_requested" and runner.calls == [("return", sid)]
+    runner.refuse = "robot 'tb3_1' is running trial 3"
+    refused = c.post(f"/api/sessions/{sid}/return", json={}, headers=AUTH)
+    assert refused.status_code == 409 and refused.json()["detail"] == runner.refuse
+    assert c.post("/api/sessions/999/return", json={}, headers=AUTH).status_code == 404
+    plain = client(store, tmp_path, StoreRunner(store))
+    refused = plain.post(f"/api/sessions/{sid}/return", json={}, headers=AUTH)
+    assert refused.status_code == 409 and "does not drive robots back" in refused.json()["detail"]

@@ -1,4 +1,5 @@
-"""Sessions: create, list, read; start their next planned trial; confirm the robot is back at the start."""
+"""Sessions: create, list, read; start their next planned trial; confirm the robot is back at the start, or
+have it drive back."""
 
 from __future__ import annotations
 
@@ -81,3 +82,17 @@ def confirm_at_start(session_id: SessionId, action: OperatorAction, store: Store
     if runner is not None:
         runner.confirm_at_start(session, action.operator)
     return store.add_event("robot_at_start", action.operator, session_id=session_id, detail={"note": action.note})
+
+
+@router.post("/{session_id}/return", status_code=status.HTTP_202_ACCEPTED, dependencies=WRITE,
+             responses=errors(401, 404, 409, 422))
+def return_to_start(session_id: SessionId, action: OperatorAction, store: StoreDep, runner: RunnerDep) -> EventOut:
+    """Have the session's robot drive itself back to the start now (a runner started with --return-to-start or
+    --sim --no-teleport); answers at once: the drive ends in event robot_returned or return_stopped, and the
+    live stream's ``return`` channel follows it."""
+    session = store.get_session(session_id)
+    request = getattr(runner, "request_return", None)
+    if request is None:
+        raise HTTPException(status.HTTP_409_CONFLICT, detail="this trial runner does not drive robots back")
+    request(session)
+    return store.add_event("return_requested", action.operator, session_id=session_id, detail={"note": action.note})

@@ -23,6 +23,7 @@ export class TrialPanel {
     $("#start-trial").addEventListener("click", () => this.start());
     $("#abort-trial").addEventListener("click", () => this.abort());
     $("#confirm-start").addEventListener("click", () => this.confirmAtStart());
+    $("#drive-back").addEventListener("click", () => this.driveBack());
     setInterval(() => this.tick(), 100);
     setInterval(() => { if (this.running()) this.refresh(); }, POLL_MS);
   }
@@ -51,7 +52,8 @@ export class TrialPanel {
     } else if (data.state === "arrived") {
       node.textContent = `back at the start (${num(data.distance, 3)} m, ${num(data.heading_error_deg, 0)}°)`;
     } else {
-      node.textContent = `stopped: ${data.why}. Place the robot at the start, press "Robot is at start", then start the next trial.`;
+      node.textContent = `stopped: ${data.why}. Place the robot at the start and press "Robot is at start" (or ` +
+        `"Drive back to start" once the cause is gone), then start the next trial.`;
     }
   }
 
@@ -131,6 +133,7 @@ export class TrialPanel {
     $("#start-trial").disabled = !s || !s.next_slot || Boolean(this.running());
     $("#abort-trial").disabled = !this.running();
     $("#confirm-start").disabled = !s;
+    $("#drive-back").disabled = !s || Boolean(this.running());
     this.renderTrials();
     this.tick();
   }
@@ -192,6 +195,13 @@ export class TrialPanel {
     const s = this.session;
     if (!s) return;
     await this.act("Robot at start", () => post(`/api/sessions/${s.id}/confirm-start`,
+      { operator: credentials.operator }));
+  }
+
+  async driveBack() {
+    const s = this.session;
+    if (!s) return;
+    await this.act("Drive back to start", () => post(`/api/sessions/${s.id}/return`,
       { operator: credentials.operator }));
   }
 
