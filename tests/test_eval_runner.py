@@ -263,4 +263,5 @@ def test_a_hiccup_of_the_pose_pauses_the_trial_which_then_ends_by_the_rules(stor
     assert pause["why"] == "no_pose" and 4.9 <= pause["paused"] <= 5.3, pause
     assert 0.0 < pause["wall"] < 2.0, "noticed after pose_timeout (0.5 s) of the 1 s hiccup (longer when loaded)"
     assert trial.paused_time == pytest.approx(pause["paused"])
-    assert 1.8 <= trial.episode_time <= 2.1, "the same episode time as without the hiccup"
+    # as without the hiccup (1.8-2.1 s), less at most one pose interval (0.1 s) the pause's edges may take
+    assert 1.7 - 1e-6 <= trial.episode_time <= 2.1
