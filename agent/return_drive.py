@@ -27,7 +27,7 @@ MAX_WAYPOINTS = 200
 LINEAR = 0.15  # m/s cruise: the policy's own speed, well under the Burger's 0.22
 ANGULAR = 1.0  # rad/s at most while turning
 MIN_ANGULAR = 0.2  # rad/s: slower turns stall on a real Burger's motors
-TURN_FIRST = 0.5  # rad: a bearing error beyond this turns on the spot before driving
+TURN_FIRST = 0.25  # rad: a bearing error beyond this turns on the spot before driving (straight legs)
 WAYPOINT_REACHED = 0.10  # m: an intermediate waypoint counts as passed this close
 AIM = (0.3, 0.5)  # of the service's (position, heading) tolerances: where the controller aims
 
