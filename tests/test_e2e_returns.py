@@ -59,10 +59,12 @@ class Truth:
                 self.contacts.append(event)
 
 
-def test_without_teleport_the_robot_drives_back_and_the_session_runs_to_the_end_unattended(pipe):
+@pytest.mark.parametrize("controller", ["path", "policy"])
+def test_without_teleport_the_robot_drives_back_and_the_session_runs_to_the_end_unattended(pipe, controller):
     """Proves: `arena serve --sim --no-teleport` never resets the robot; after each trial it drives back
-    and the next trial starts, checked against the simulator's truth, with no operator action."""
-    pipe.start_service(pose="odom", extra=["--no-teleport"])
+    (either controller) and the next trial starts, checked against the simulator's truth, with no operator
+    action."""
+    pipe.start_service(pose="odom", extra=["--no-teleport", "--return-controller", controller])
     pipe._start("robot", "sim", "robot", "--world", "stage1", "--namespace", NS, "--speed", "3",
                 "--odom-scale-error", "0", "--odom-slip", "0", ready="ready")  # odom = truth: the tracker's job
     pipe.start_agent(shipped_model("ddqn_stage1"), pose="odom")
@@ -92,7 +94,8 @@ def test_without_teleport_the_robot_drives_back_and_the_session_runs_to_the_end_
     for off, turn in truth.starts:  # the runner's tolerances, on the simulator's ground truth
         assert off <= 0.10 and turn <= math.radians(15)
     for detail in (e["detail"] for e in events if e["kind"] == "robot_returned"):
-        assert detail["waypoints"] == 1 and 3.0 < detail["time"] < 40.0  # straight back in an empty arena
+        assert detail["controller"] == controller and detail["waypoints"] == 1  # straight back: an empty arena
+        assert 3.0 < detail["time"] < 40.0
     asked = pipe.api.post(f"/api/sessions/{session['id']}/return", {"operator": "tester"})  # already there: at once
     assert asked["kind"] == "return_requested"
 
