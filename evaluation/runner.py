@@ -133,7 +133,7 @@ class Runner:
                 robot.trip.on_pose(x, y, yaw, t)
                 self.hub.returning(ns, robot.trip.status())
             if watch is not None and watch.paused and not (source == "tracker" and robot.tracker_state == "lost"):
-                self._resume(robot, t, received)
+                self._resume(robot, received)
             ending = watch.on_pose(x, y, t, received) if watch is not None else None
             self.hub.pose(ns, source, t, x, y, yaw, watch.live() if watch is not None else None)
             if ending is not None:
@@ -248,9 +248,9 @@ class Runner:
                     self.config.pause_limit)
         self.hub.trial(robot.ns, watch.status())
 
-    def _resume(self, robot: RobotState, t: float, received: float) -> None:
+    def _resume(self, robot: RobotState, received: float) -> None:
         watch = robot.watch
-        pause = watch.resume(t, received)
+        pause = watch.resume(received)
         log.info("trial %d resumed after a pause of %.2f s (%.2f s of wall clock)", watch.trial_id, pause.length,
                  pause.wall)
         self.hub.trial(robot.ns, watch.status())

@@ -52,6 +52,8 @@ class TrialWatch:
         self.trial, self.ns, self.world, self.rules = trial, namespace, world, rules
         self.goal = (trial.goal.x, trial.goal.y)
         self.t0 = self.last_t = self.last_pose_t = t0
+        self.first_seen: tuple[float, float] | None = None  # (stamp, monotonic arrival) of the first decisive pose
+        self.last_seen = 0.0  # monotonic arrival of the latest decisive pose
         self.sim = sim  # the robot is a virtual one (reset by the runner)
         self.path: list[tuple[float, float]] = [start_xy]
         self.n_commands = 0
@@ -83,11 +85,17 @@ class TrialWatch:
     def pause(self, why: str, now: float) -> Pause:
         """The decisive pose went stale (or the tracker lost the robot), noticed at ``now`` (monotonic): the
         clock stops at the last decisive pose."""
-        return self.pauses.begin(self.last_pose_t, now, why, self.elapsed(self.last_pose_t))
+        return self.pauses.begin(self.last_pose_t, self.last_seen or now, now, why, self.elapsed(self.last_pose_t))
 
-    def resume(self, t: float, now: float) -> Pause:
-        """A fresh decisive pose stamped ``t``: the clock runs on from here; returns the finished pause."""
-        return self.pauses.resume(t, now)
+    def resume(self, now: float) -> Pause:
+        """A decisive pose arrived at ``now`` (monotonic): the clock runs on; returns the finished pause."""
+        return self.pauses.resume(now, self.clock_rate())
+
+    def clock_rate(self) -> float:
+        """Robot seconds per wall second, from the trial's decisive poses (1 until 0.3 s of them are seen)."""
+        if self.first_seen is None or self.last_seen - self.first_seen[1] < 0.3:
+            return 1.0
+        return min(50.0, max(0.02, (self.last_pose_t - self.first_seen[0]) / (self.last_seen - self.first_seen[1])))
 
     def paused_time(self) -> float:
         """Seconds of robot clock the trial was paused (a pause still running counts up to the latest stamp)."""
@@ -117,6 +125,9 @@ class TrialWatch:
         if t < self.t0:
             return None
         self.last_t, self.last_pose_t = max(self.last_t, t), max(self.last_pose_t, t)
+        if not self.paused:  # (a pose that ends a pause arrives after it; the runner resumes first)
+            self.last_seen = received
+            self.first_seen = self.first_seen or (t, received)
         self.path.append((x, y))
         self.clearance = self.world.clearance(x, y)
         self.min_clearance = min(self.min_clearance, self.clearance)

@@ -256,12 +256,11 @@ def test_a_hiccup_of_the_pose_pauses_the_trial_which_then_ends_by_the_rules(stor
     """No pose for 1 s of wall clock (5 s of robot time) mid-trial: the trial pauses instead of being
     interrupted, its clock stopped, and ends with success; the pause is logged and reported beside the time."""
     runner = make_runner(sim=True)
-    robots("tb3_1", "hiccup", velocity=1.0, after=5, hiccup=50)  # 50 steps of 0.02 s wall, 0.1 s robot time
+    robots("tb3_1", "hiccup", velocity=0.5, after=20, hiccup=50)  # 50 steps of 0.02 s wall, 0.1 s robot time
     trial = finished(store, start(runner, new_session(store, "tb3_1")).id)
     assert trial.outcome == "success" and reason_of(store, trial.id) == "goal_reached"
     [pause] = [e.detail for e in store.events(trial_id=trial.id) if e.kind == "trial_paused"]
-    assert pause["why"] == "no_pose" and 4.9 <= pause["paused"] <= 5.3, pause
-    assert 0.0 < pause["wall"] < 2.0, "noticed after pose_timeout (0.5 s) of the 1 s hiccup (longer when loaded)"
-    assert trial.paused_time == pytest.approx(pause["paused"])
-    # as without the hiccup (1.8-2.1 s), less at most one pose interval (0.1 s) the pause's edges may take
-    assert 1.7 - 1e-6 <= trial.episode_time <= 2.1
+    assert pause["why"] == "no_pose" and 0.9 <= pause["wall"] < 3.0, pause  # 1 s, longer when the machine is loaded
+    assert pause["paused"] == pytest.approx(5.0, abs=1.0), "on the robot's clock, 5x the wall clock's"
+    assert trial.paused_time == pytest.approx(pause["paused"], abs=1e-3)
+    assert 3.4 <= trial.episode_time <= 4.3, "1.87 m at 0.5 m/s, the pause left out"
