@@ -45,6 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--trials", type=int, default=4, help="trials per evaluation goal (default 4, as in the paper); "
                                                          "with --models, per goal and model")
     p.add_argument("--exit", action="store_true", help="stop when the session is done instead of serving until Ctrl-C")
+    p.add_argument("--no-teleport", action="store_true",
+                   help="don't reset the virtual robot between trials: it drives itself back to the start, as a real "
+                        "robot does with `arena serve --return-to-start` (arena serve --sim --no-teleport)")
     add_pipeline_args(p)
     p.set_defaults(func=run_demo)
 
@@ -100,7 +103,7 @@ def run_demo(args: argparse.Namespace) -> int:
                   flush=True)
         held = ", ".join(model) if refs else model
         print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({held})", flush=True)
-        pipe.start_service(extra=service_only)
+        pipe.start_service(extra=[*service_only, *(["--no-teleport"] if args.no_teleport else [])])
         pipe.start_scene(args.world, ideal=args.ideal)
         pipe.start_agent(model)
         url = f"http://127.0.0.1:{args.port}/"

@@ -154,6 +154,7 @@ class Pipeline:
             if session.next_slot is None and not running:
                 return session
             self.check_alive()
+            running = running or self._returning()  # driving back to the start: the next trial follows
             # The service runs the plan trial after trial, but stops its chain when a trial cannot start
             # (e.g. right after an interrupted one, before a fresh pose): start the next one again, as an
             # operator would, a few times.
@@ -165,6 +166,8 @@ class Pipeline:
                     self.api.start_trial(session.id)
                 except ApiError as exc:
                     print(f"    next trial not started yet: {exc}", flush=True)
+                    if exc.status_code == 409 and "not at the start" in str(exc):
+                        self._ask_return(session.id)  # (arena serve --no-teleport) as an operator would
                 restarts, idle_since = restarts + 1, None
             time.sleep(0.5)
         raise TimeoutError(f"session {name!r} did not finish in time ({done}/{planned} trials)")
@@ -185,6 +188,17 @@ class Pipeline:
 
     def _running(self, session_id: int) -> bool:
         return any(t.outcome is None for t in self.api.session_trials(session_id))
+
+    def _ask_return(self, session_id: int) -> None:
+        try:
+            self.api.post(f"/api/sessions/{session_id}/return", {"operator": "arena demo"})
+        except ApiError as exc:
+            print(f"    drive back not started: {exc}", flush=True)
+
+    def _returning(self) -> bool:
+        """The robot is driving itself back to the start (``arena serve --no-teleport``)."""
+        state = self.api.get("/api/live/state").get("robots", {}).get(self.namespace, {})
+        return (state.get("return") or {}).get("state") == "driving"
 
     def check_alive(self) -> None:
         """Raise with its last output if a part that must stay up has exited."""

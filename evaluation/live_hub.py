@@ -19,6 +19,8 @@ for everyone.
   (``trial_id`` set), append it to the trail.
 - ``battery`` {ns, t, voltage, mean, percentage, current, level (ok | warn | pause), warn_voltage,
   pause_voltage}: the robot's ``battery_state`` (``mean``: over the last second, what the thresholds judge).
+- ``return`` {ns, state (driving | arrived | stopped), why, distance, heading_error_deg, elapsed, route,
+  controller}: the robot's drive back to the start, on changes.
 - ``agent`` {ns, alive, status}, ``tracker`` {ns, status}, ``scan`` {ns, t, angle_min, angle_increment,
   ranges} (decimated, with ``?scan=true`` only).
 """
@@ -39,7 +41,7 @@ from domain.json_safe import finite
 from evaluation.namespaces import LruMap
 from wire.codecs import Scan
 
-STATE_CHANNELS = ("trial", "pose", "agent", "tracker", "battery")  # sent in this order, trail replay after "trial"
+STATE_CHANNELS = ("trial", "pose", "agent", "tracker", "battery", "return")  # sent in this order, trail replay after "trial"
 
 
 class _Robot:
@@ -112,6 +114,11 @@ class LiveHub:
     def battery(self, ns: str, status: dict[str, Any]) -> None:
         with self._lock:
             self._set(ns, "battery", finite(status))
+
+    def returning(self, ns: str, status: dict[str, Any]) -> None:
+        """The robot's drive back to the start (:meth:`evaluation.return_drive.ReturnTrip.status`)."""
+        with self._lock:
+            self._set(ns, "return", finite(status))
 
     def scan(self, ns: str, scan: Scan) -> None:
         step = max(1, math.ceil(len(scan.ranges) / self.scan_beams))

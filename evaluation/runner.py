@@ -4,8 +4,9 @@ Starting a trial publishes the goal to the robot's agent and starts the clock. E
 source and the other one), scan and command that follows is recorded for the trial; the first of
 success, collision (footprint on the world's geometry, stall, scan or out of the arena) and timeout ends it
 (:mod:`evaluation.outcomes`, applied by :class:`evaluation.trial_watch.TrialWatch`), and the agent is told to
-stop. A trial is interrupted, not continued, when the tracker loses the robot, no pose came for
-``pose_timeout``, or the agent's liveliness token disappears. With ``sim`` the runner resets the
+stop. When the tracker loses the robot or no pose came for ``pose_timeout`` the robot holds (its agent sees
+the same) and the trial pauses, its clock stopped (:mod:`evaluation.trial_pause`); it is interrupted, not
+continued, when that lasts ``pause_limit``, or when the agent's liveliness token disappears. With ``sim`` the runner resets the
 virtual robot to its spawn (with seeded jitter) before each trial and starts the session's next planned
 trial after each valid one, so a session runs unattended; otherwise an operator confirms the robot is back
 at the start before each trial. Before the goal of a trial of a session of several models goes out, the
@@ -55,6 +56,7 @@ from evaluation.outcomes import (
     Ending,
 )
 from evaluation.pose_trust import Accepted
+from evaluation.return_drive import NoRoute, ReturnTrip, not_at_start
 from evaluation.robot_link import ResetError, RobotBus, SelectError
 from evaluation.robot_state import RobotState, Seen, jittered_spawn
 from evaluation.runner_config import RunnerConfig
@@ -147,6 +149,11 @@ class Runner:
             robot.poses[source] = Seen(x, y, yaw, t, received)
             if not decisive:
                 return
+            if robot.trip is not None:
+                robot.trip.on_pose(x, y, yaw, t)
+                self.hub.returning(ns, robot.trip.status())
+            if watch is not None and watch.paused and not (source == "tracker" and robot.tracker_state == "lost"):
+                self._resume(robot, received)
             ending = watch.on_pose(x, y, t, received) if watch is not None else None
             self.hub.pose(ns, source, t, x, y, yaw, watch.live() if watch is not None else None)
             if ending is not None:
@@ -188,7 +195,7 @@ class Runner:
             robot.tracker_state = status.get("state") if isinstance(status.get("state"), str) else None
             self.hub.tracker(ns, status)
             if robot.tracker_state == "lost" and robot.watch is not None and self.config.pose_source == "tracker":
-                self._interrupt(robot, TRACKING_LOST, f"the tracker lost robot '{robot.name}'")
+                self._pause(robot, TRACKING_LOST.reason)
 
     def on_agent_alive(self, ns: str, alive: bool, announced: bool = True) -> None:
         """``announced``: the token came or went just now (or is the liveliness history at start-up); False:
@@ -197,6 +204,9 @@ class Runner:
             robot = self._robot(ns, ask_alive=False)
             robot.agent_alive = alive
             self.hub.agent(ns, alive=alive)
+            if not alive and robot.trip is not None:
+                robot.trip.stop(f"the agent went away (liveliness token {keys.agent_alive(ns)} disappeared)")
+                self._cond.notify_all()
             if not alive and robot.watch is not None:
                 self._interrupt(robot, AGENT_GONE, f"the agent of '{robot.name}' went away (liveliness token "
                                 f"{keys.agent_alive(ns)} disappeared)")
@@ -208,8 +218,16 @@ class Runner:
     def on_sim_event(self, ns: str, event: dict[str, Any]) -> None:
         if event.get("type") == "reset" and isinstance(event.get("t"), (int, float)):
             with self._cond:
-                self._robot(ns).reset_t = float(event["t"])
+                robot = self._robot(ns)
+                robot.reset_t, robot.halted = float(event["t"]), ""
                 self._cond.notify_all()
+        elif event.get("type") in ("collision", "out_of_bounds"):
+            with self._cond:
+                robot = self._robot(ns)
+                robot.halted = event["type"]  # the virtual robot stands until reset: it cannot drive back
+                if robot.trip is not None:
+                    robot.trip.stop(f"the virtual robot stopped on {robot.halted} and stays until reset")
+                    self._cond.notify_all()
 
     def on_battery(self, ns: str, battery: codecs.Battery) -> None:
         with self._cond:
@@ -242,8 +260,9 @@ class Runner:
                         rules.pause_voltage, paused)
 
     def _watch_poses(self) -> None:
-        """Interrupt trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds)."""
-        source, limit = self.config.pose_source, self.config.pose_timeout
+        """Pause trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds); interrupt
+        those paused for longer than ``pause_limit``."""
+        source, limit, pause_limit = self.config.pose_source, self.config.pose_timeout, self.config.pause_limit
         refreshed, failing = time.monotonic(), False
         while not self._stopping.wait(min(0.05, limit / 5)):
             if time.monotonic() - refreshed >= self.config.session_refresh:
@@ -256,12 +275,42 @@ class Runner:
                         log.exception("reading the sessions' robot namespaces failed (retried quietly)")
                     failing = True
             with self._cond:
+                for robot in [r for r in self._robots.values() if r.trip is not None and not r.trip.finished]:
+                    seen = robot.poses.get(source)
+                    robot.trip.on_unseen(time.monotonic() - seen.received if seen else math.inf,
+                                         source == "tracker" and robot.tracker_state == "lost")
+                    if robot.trip.finished:
+                        self._cond.notify_all()
                 for robot in [r for r in self._robots.values() if r.watch is not None]:
                     seen = robot.poses.get(source)
-                    age = time.monotonic() - seen.received if seen else math.inf
+                    now = time.monotonic()
+                    age = now - seen.received if seen else math.inf
                     if age > limit:
-                        self._interrupt(robot, NO_POSE, f"no {source} pose of '{robot.name}' for "
-                                        f"{age:.2f} s (limit {limit} s)")
+                        self._pause(robot, NO_POSE.reason)
+                    if robot.watch.pauses.wall_paused(now) > pause_limit:
+                        lost = source == "tracker" and robot.tracker_state == "lost"
+                        what = f"the tracker lost '{robot.name}'" if lost else f"no {source} pose of '{robot.name}'"
+                        self._interrupt(robot, TRACKING_LOST if lost else NO_POSE,
+                                        f"{what} for {age:.2f} s (paused after {limit} s, limit {pause_limit} s)")
+
+    # --- pausing a trial (under the lock) --------------------------------------------------------------
+
+    def _pause(self, robot: RobotState, why: str) -> None:
+        """The robot holds (its agent sees the same stale input): stop the trial's clock, don't end it."""
+        watch = robot.watch
+        if watch.paused:
+            return
+        pause = watch.pause(why, time.monotonic())
+        log.warning("trial %d paused at %.1f s: %s (interrupted after %s s)", watch.trial_id, pause.at, why,
+                    self.config.pause_limit)
+        self.hub.trial(robot.ns, watch.status())
+
+    def _resume(self, robot: RobotState, received: float) -> None:
+        watch = robot.watch
+        pause = watch.resume(received)
+        log.info("trial %d resumed after a pause of %.2f s (%.2f s of wall clock)", watch.trial_id, pause.length,
+                 pause.wall)
+        self.hub.trial(robot.ns, watch.status())
 
     # --- ending a trial (under the lock) ---------------------------------------------------------------
 
@@ -292,7 +341,7 @@ class Runner:
             self._closing.pop(watch.trial_id, None)
         if done.exception() is not None or self._stopping.is_set():
             return
-        if watch.sim and self.config.auto_continue and watch.ending.outcome in COUNTED:
+        if (watch.sim or self.config.drives_back) and self.config.auto_continue and watch.ending.outcome in COUNTED:
             try:
                 self._pool.submit(self._continue, watch.trial.session_id)
             except RuntimeError:  # the runner closed meanwhile
@@ -302,9 +351,12 @@ class Runner:
         session = self.store.get_session(session_id)
         if session.next_slot is None:
             log.info("session %d has run its whole plan (%d trials)", session_id, session.trials_planned)
-            return
         try:
-            self._start(session, session.next_slot, "runner")
+            if session.next_slot is None:
+                if self.config.drives_back:  # ready for the next session
+                    self.return_to_start(session)
+                return
+            self._start(session, session.next_slot, "runner", drive_back=self.config.drives_back)
         except Exception as exc:  # the chain stops here; the log says why
             log.warning("session %d: next trial not started: %s", session_id, exc)
             self.store.add_event("autorun_stopped", "runner", session_id=session_id, detail={"error": str(exc)})
@@ -334,7 +386,7 @@ class Runner:
                                     reason=OPERATOR_ABORT.reason, note=reason)
 
     def confirm_at_start(self, session: SessionOut, operator: str) -> None:
-        if self.config.sim:
+        if self.config.teleports:
             return  # the runner puts virtual robots at the start itself
         self.track(session.robot_namespace, FIRST_HEARD_WAIT)
         spawn = self._world(session).spawn
@@ -390,6 +442,34 @@ class Runner:
         self.estop.release(ns)
         return resumed
 
+    def request_return(self, session: SessionOut) -> None:
+        """An operator asks for a drive back now (the API's worker thread: returns at once)."""
+        if not self.config.drives_back:
+            raise RunnerError("this service does not drive robots back; start it with --return-to-start (or --sim "
+                              "--no-teleport)")
+        with self._cond:
+            self._robot(session.robot_namespace).check_idle(self.config.pose_source)
+        self._pool.submit(self._requested_return, session)
+
+    def _requested_return(self, session: SessionOut) -> None:
+        try:
+            self.return_to_start(session)
+        except Exception as exc:  # logged as return_stopped where it was a drive; the log says the rest
+            log.warning("session %d: drive back not done: %s", session.id, exc)
+
+    def return_to_start(self, session: SessionOut) -> None:
+        """Drive the session's robot back to the start now (returns once it is there; RunnerError if not)."""
+        world = self._world(session)
+        with self._cond:
+            robot = self._robot(session.robot_namespace)
+            robot.check_idle(self.config.pose_source)
+            robot.starting = True
+        try:
+            self._drive_back(robot, world, session)
+        finally:
+            with self._cond:
+                robot.starting = False
+
     def close(self) -> None:
         self._stopping.set()
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -414,7 +494,8 @@ class Runner:
     def _world(self, session: SessionOut) -> World:
         return find_world(session.world, self.worlds_dir)
 
-    def _start(self, session: SessionOut, slot: Slot, actor: str) -> TrialOut:
+    def _start(self, session: SessionOut, slot: Slot, actor: str, drive_back: bool = False) -> TrialOut:
+        """``drive_back``: drive the robot back to the start first (the runner's own follow-up trials)."""
         world, ns, began = self._world(session), session.robot_namespace, time.monotonic()
         self.pauses.check(session)
         with self._cond:
@@ -422,16 +503,19 @@ class Runner:
             if self._stopping.is_set():
                 raise RunnerError("the service is stopping")
             robot.check_idle(self.config.pose_source)
-            if not self.config.sim and not robot.confirmed:
-                raise RunnerError(f"confirm that robot '{robot.name}' is back at the start first "
-                                  f"(POST /api/sessions/{session.id}/confirm-start)")
+            if not self.config.teleports and not robot.confirmed and not drive_back:
+                self._check_at_start(robot, world, session)
             robot.starting = True
         try:
-            if self.config.sim:
+            if self.config.teleports:
                 self._reset(robot, world, session, slot)
+            elif drive_back:
+                self._drive_back(robot, world, session)
             model_hash = self._select_model(robot, session, slot)
             with self._cond:
                 start = robot.fresh_pose(self.config.pose_source, self.config.pose_timeout)
+                if not self.config.teleports and not robot.confirmed:
+                    self._check_at_start(robot, world, session)
                 battery = self.batteries.voltage(ns)
             trial = self.store.create_trial(session.id, slot, Pose(x=start.x, y=start.y, yaw=start.yaw),
                                             model_hash=model_hash, battery_start=battery, actor=actor)
@@ -483,6 +567,48 @@ class Runner:
             raise RunnerError(f"the agent's model {model.model_id!r} has hash {reported or '(none)'}, the session "
                               f"names {model.model_hash}: is it the same file?")
         return reported
+
+    def _check_at_start(self, robot: RobotState, world: World, session: SessionOut) -> None:
+        """Without a teleport a trial starts where an operator confirmed the robot, or (driving back) where
+        the decisive pose puts it within the start tolerances."""
+        confirm = f"confirm that robot '{robot.name}' is back at the start (POST /api/sessions/{session.id}/confirm-start)"
+        if not self.config.drives_back:
+            raise RunnerError(confirm + " first")
+        seen = robot.fresh_pose(self.config.pose_source, self.config.pose_timeout)
+        problem = not_at_start(seen.x, seen.y, seen.yaw, world, self.config, f"the {self.config.pose_source} pose")
+        if problem:
+            raise RunnerError(f"robot '{robot.name}' is not at the start: {problem}; {confirm}")
+
+    def _drive_back(self, robot: RobotState, world: World, session: SessionOut) -> None:
+        """Have the robot drive itself back to the start and wait until the decisive pose puts it there;
+        RunnerError (the operator is asked) when a guard stopped it (:mod:`evaluation.return_drive`)."""
+        source, c = self.config.pose_source, self.config
+        with self._cond:
+            seen = robot.fresh_pose(source, c.pose_timeout)
+            if not_at_start(seen.x, seen.y, seen.yaw, world, c, "") is None:
+                return
+            trip, why = None, f"the virtual robot stopped on {robot.halted} and stays until reset"
+            try:
+                if not robot.halted:
+                    trip = robot.trip = ReturnTrip(world, c, (seen.x, seen.y, seen.yaw, seen.t))
+            except NoRoute as exc:
+                why = str(exc)
+            if trip is not None:
+                self.bus.send_return(robot.ns, trip.request())
+                self.hub.returning(robot.ns, trip.status())
+                if not self._cond.wait_for(lambda: trip.finished or self._stopping.is_set(),
+                                           c.return_timeout + c.pause_limit + 10.0) or not trip.finished:
+                    trip.stop("the service stopped" if self._stopping.is_set() else "no answer in time")
+                robot.trip, why = None, trip.why
+                self.bus.send_stop(robot.ns)  # arrived or not: hold
+                self.hub.returning(robot.ns, trip.status())
+        if trip is not None and trip.state == "arrived":
+            self.store.add_event("robot_returned", "runner", session_id=session.id, detail=trip.record())
+            return
+        self.store.add_event("return_stopped", "runner", session_id=session.id,
+                             detail=trip.record() if trip is not None else {"why": why})
+        raise RunnerError(f"robot '{robot.name}' did not drive back to the start: {why}; place it there and confirm "
+                          f"(POST /api/sessions/{session.id}/confirm-start), then start the next trial")
 
     def _references(self, robot: RobotState) -> dict[str, Accepted]:
         """Where each source saw the robot as the trial begins: the decisive pose, and the other source's if

@@ -333,3 +333,25 @@ def test_bad_model_lists_and_orders_are_a_422_saying_what_is_wrong(tmp_path, sto
     r = client(store, tmp_path).post("/api/sessions", json=body, headers=AUTH)
     assert r.status_code == 422 and message in r.text, r.text
     assert store.list_sessions() == []
+
+
+def test_a_drive_back_is_asked_of_runners_that_drive_robots_back(tmp_path, store, client):
+    class ReturningRunner(StoreRunner):
+        def request_return(self, session: SessionOut) -> None:
+            if self.refuse:
+                raise RunnerError(self.refuse)
+            self.calls.append(("return", session.id))
+
+    runner = ReturningRunner(store)
+    c = client(store, tmp_path, runner)
+    sid = create_session(c)["id"]
+    assert c.post(f"/api/sessions/{sid}/return", json={}).status_code == 401
+    event = c.post(f"/api/sessions/{sid}/return", json={"operator": "ana"}, headers=AUTH)
+    assert event.status_code == 202 and event.json()["kind"] == "return_requested" and runner.calls == [("return", sid)]
+    runner.refuse = "robot 'tb3_1' is running trial 3"
+    refused = c.post(f"/api/sessions/{sid}/return", json={}, headers=AUTH)
+    assert refused.status_code == 409 and refused.json()["detail"] == runner.refuse
+    assert c.post("/api/sessions/999/return", json={}, headers=AUTH).status_code == 404
+    plain = client(store, tmp_path, StoreRunner(store))
+    refused = plain.post(f"/api/sessions/{sid}/return", json={}, headers=AUTH)
+    assert refused.status_code == 409 and "does not drive robots back" in refused.json()["detail"]

@@ -250,3 +250,17 @@ def test_simulated_session_runs_its_whole_plan_unattended(store, make_runner, ro
         (0, 0, "success"), (1, 0, "success"), (0, 1, "success"), (1, 1, "success")]
     assert len(robot.resets) == 4 and len({(r["x"], r["y"], r["yaw"]) for r in robot.resets}) == 4
     assert sum(e.kind == "robot_reset" for e in store.events(session_id=session.id)) == 4
+
+
+def test_a_hiccup_of_the_pose_pauses_the_trial_which_then_ends_by_the_rules(store, make_runner, robots):
+    """No pose for 1 s of wall clock (5 s of robot time) mid-trial: the trial pauses instead of being
+    interrupted, its clock stopped, and ends with success; the pause is logged and reported beside the time."""
+    runner = make_runner(sim=True)
+    robots("tb3_1", "hiccup", velocity=0.5, after=20, hiccup=50)  # 50 steps of 0.02 s wall, 0.1 s robot time
+    trial = finished(store, start(runner, new_session(store, "tb3_1")).id)
+    assert trial.outcome == "success" and reason_of(store, trial.id) == "goal_reached"
+    [pause] = [e.detail for e in store.events(trial_id=trial.id) if e.kind == "trial_paused"]
+    assert pause["why"] == "no_pose" and 0.9 <= pause["wall"] < 3.0, pause  # 1 s, longer when the machine is loaded
+    assert pause["paused"] == pytest.approx(5.0, abs=1.0), "on the robot's clock, 5x the wall clock's"
+    assert trial.paused_time == pytest.approx(pause["paused"], abs=1e-3)
+    assert 3.4 <= trial.episode_time <= 4.3, "1.87 m at 0.5 m/s, the pause left out"

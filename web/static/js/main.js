@@ -136,6 +136,8 @@ class Dashboard {
       this.arena.agent(ns, data);
     } else if (type === "battery") {
       this.arena.battery(ns, data);
+    } else if (type === "return") {
+      this.trials.returning(data);
     }
   }
 }

@@ -4,7 +4,7 @@
 
 import { credentials, get, post } from "./api.js";
 import { askOverride, confirmAction } from "./dialogs.js";
-import { $, duration, el, localTime, num, outcomeBadge, replaceChildren, say, sessionLabel } from "./dom.js";
+import { $, duration, el, localTime, num, outcomeBadge, replaceChildren, say, sessionLabel, trialTime } from "./dom.js";
 
 const POLL_MS = 2000;
 const ORDERS = { abba: "ABBA blocks across goals", random: "seeded random" };
@@ -44,6 +44,7 @@ export class TrialPanel {
     $("#abort-trial").addEventListener("click", () => this.abort());
     $("#confirm-start").addEventListener("click", () => this.confirmAtStart());
     $("#resume-session").addEventListener("click", () => this.resume());
+    $("#drive-back").addEventListener("click", () => this.driveBack());
     setInterval(() => this.tick(), 100);
     setInterval(() => { if (this.running()) this.refresh(); }, POLL_MS);
   }
@@ -60,6 +61,21 @@ export class TrialPanel {
 
   running() {
     return this.trials.find((t) => t.state === "running") || null;
+  }
+
+  /** The robot's drive back to the start (the live stream's ``return`` event) for the session's robot. */
+  returning(data) {
+    if (this.session && data.ns !== this.session.robot_namespace) return;
+    const node = $("#now-return");
+    node.dataset.state = data.state;
+    if (data.state === "driving") {
+      node.textContent = `driving back: ${num(data.distance)} m, ${num(data.heading_error_deg, 0)}° from the start`;
+    } else if (data.state === "arrived") {
+      node.textContent = `back at the start (${num(data.distance, 3)} m, ${num(data.heading_error_deg, 0)}°)`;
+    } else {
+      node.textContent = `stopped: ${data.why}. Place the robot at the start and press "Robot is at start" (or ` +
+        `"Drive back to start" once the cause is gone), then start the next trial.`;
+    }
   }
 
   /** Reload the session list; ``selectId`` picks one (default: keep the current one, else the newest). */
@@ -149,6 +165,7 @@ export class TrialPanel {
     $("#start-trial").disabled = !s || !s.next_slot || Boolean(this.running()) || Boolean(paused);
     $("#abort-trial").disabled = !this.running();
     $("#confirm-start").disabled = !s;
+    $("#drive-back").disabled = !s || Boolean(this.running());
     this.renderTrials();
     this.tick();
   }
@@ -160,8 +177,10 @@ export class TrialPanel {
     $("#now-distance").textContent = live && trial.state === "running" && live.goal_distance != null
       ? `${num(live.goal_distance)} m` : "–";
     if (!trial) timer.textContent = "–";
-    else if (trial.state !== "running") timer.textContent = duration(trial.episode_time);
-    else if (live && live.elapsed != null) timer.textContent = duration(live.elapsed); // robot time (sim --speed)
+    else if (trial.state !== "running") timer.textContent = trialTime(trial);
+    else if (live && live.elapsed != null) { // robot time (sim --speed), standing still while paused
+      timer.textContent = duration(live.elapsed) + (live.paused ? " · paused: robot unseen, holding" : "");
+    }
     else timer.textContent = duration((Date.now() - Date.parse(trial.started_at)) / 1000);
   }
 
@@ -172,7 +191,7 @@ export class TrialPanel {
       el("td", { class: "model", text: modelLabel(t) }),
       el("td", {}, outcomeBadge(t), t.override_reason
         ? el("span", { class: "note", text: ` (was ${t.auto_outcome}: ${t.override_reason})` }) : null),
-      el("td", { text: duration(t.episode_time), title: `started ${localTime(t.started_at)}` }),
+      el("td", { text: trialTime(t), title: `started ${localTime(t.started_at)}` }),
       el("td", {}, t.state === "finished" ? el("button", { type: "button", class: "small", text: "Override…",
         onclick: () => this.override(t) }) : null))));
   }
@@ -216,6 +235,13 @@ export class TrialPanel {
     const s = this.session;
     if (!s) return;
     await this.act("Robot at start", () => post(`/api/sessions/${s.id}/confirm-start`,
+      { operator: credentials.operator }));
+  }
+
+  async driveBack() {
+    const s = this.session;
+    if (!s) return;
+    await this.act("Drive back to start", () => post(`/api/sessions/${s.id}/return`,
       { operator: credentials.operator }));
   }
 
