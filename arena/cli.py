@@ -12,7 +12,7 @@ from arena import __version__
 # Each module exposes register(subparsers); order is the order of `arena --help`.
 COMMAND_MODULES = ["arena.demo", "arena.reproduce", "arena.study", "arena.orchestrate", "sim.cli", "sim.worlds_cli", "agent.cli",
                    "tracker.cli",
-                   "evaluation.cli", "arena.health"]
+                   "evaluation.cli", "viewer.cli", "arena.health"]
 
 
 def build_parser() -> argparse.ArgumentParser:

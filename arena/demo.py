@@ -38,6 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "the model trained in stage 2)")
     p.add_argument("--trials", type=int, default=4, help="trials per evaluation goal (default 4, as in the paper)")
     p.add_argument("--exit", action="store_true", help="stop when the session is done instead of serving until Ctrl-C")
+    p.add_argument("--foxglove", nargs="?", type=int, const=8765, metavar="PORT",
+                   help="also serve the live data to Foxglove (`arena foxglove`) on ws://127.0.0.1:PORT (default 8765)")
     add_pipeline_args(p)
     p.set_defaults(func=run_demo)
 
@@ -85,6 +87,10 @@ def run_demo(args: argparse.Namespace) -> int:
         pipe.start_agent(model)
         url = f"http://127.0.0.1:{args.port}/"
         print(f"==> dashboard: {url}  (token in {args.data_dir / 'token'})", flush=True)
+        if args.foxglove is not None:
+            pipe.start_foxglove(args.foxglove, args.world)
+            print(f"==> Foxglove: open a Foxglove WebSocket connection to ws://127.0.0.1:{args.foxglove} "
+                  "(layout: deploy/foxglove/arena-layout.json)", flush=True)
         session = pipe.run_session(name=f"demo {args.algo} {Path(args.world).stem}", world=args.world,
                                    algorithm=args.algo, model=model, trials_per_goal=args.trials,
                                    progress=lambda d, n: print(f"==> trials done: {d}/{n}", flush=True), stop=shutdown)

@@ -115,6 +115,11 @@ class Pipeline:
         self._start("tracker", "tracker", "run", "--source", "zenoh", "--world", world, "--camera", str(camera),
                     *whitelist, ready="ready")
 
+    def start_foxglove(self, port: int, world: str | None = None) -> Child:
+        """``arena foxglove`` on ``ws://127.0.0.1:PORT`` for the pipeline's robot, drawing ``world``."""
+        return self._start("foxglove", "foxglove", "--port", str(port), "--namespace", self.namespace,
+                           *(["--world", world] if world else []), ready="ready")
+
     def start_agent(self, model: str, pose: str = "tracker", namespace: str | None = None) -> Child:
         """The live agent of ``namespace`` (default: the pipeline's robot); its part is ``agent`` for the
         pipeline's robot and ``agent NS`` for another."""

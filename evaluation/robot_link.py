@@ -24,7 +24,8 @@ import zenoh
 
 from wire import codecs, keys
 from wire.codecs import DecodeError
-from wire.subscriber import MALFORMED, decode_json, subscribe
+from wire.keys import own_namespace, ros_namespace
+from wire.subscriber import decode_json, subscribe_namespaced
 
 log = logging.getLogger(__name__)
 
@@ -54,30 +55,6 @@ def _json_object(payload: bytes) -> dict[str, Any]:
 
 def _with_raw(decoder: Callable[[bytes], Any]) -> Callable[[bytes], tuple[bytes, Any]]:
     return lambda payload: (payload, decoder(payload))
-
-
-def _valid(ns: str) -> str | None:
-    try:
-        return keys.check_namespace(ns)
-    except ValueError:
-        return None
-
-
-def ros_namespace(key: str, topic: str) -> str | None:
-    """The robot namespace of a ROS topic key; None for a key of this project's own ``arena/`` root or one
-    whose prefix is no valid namespace."""
-    ns = keys.namespace_of(key, topic)
-    return None if ns == keys.ROOT or ns.startswith(keys.ROOT + "/") else _valid(ns)
-
-
-def own_namespace(key: str, suffix: str) -> str | None:
-    """The namespace in ``arena/NS/<suffix>`` ('_' stands for none); None if it is no valid namespace."""
-    ns = key[len(keys.ROOT) + 1: -len(suffix) - 1]
-    return "" if ns == "_" else _valid(ns)
-
-
-def _payload(payload: bytes) -> bytes:
-    return payload
 
 
 def _ros(topic: str) -> Callable[[str], str | None]:
@@ -118,22 +95,7 @@ class RobotBus:
 
     def _subscribe(self, key: str, namespace: Callable[[str], str | None], decoder: Callable[[bytes], Any],
                    deliver: Callable[[str, Any], None]) -> zenoh.Subscriber:
-        """A subscriber on ``key`` that checks the key's namespace before it decodes the payload, so a message
-        of a namespace that is not followed costs a string test; a malformed payload of a followed one is
-        counted as :func:`wire.subscriber.subscribe` counts it."""
-
-        def on_payload(actual: str, payload: bytes) -> None:
-            ns = namespace(actual)
-            if ns is None or not self.admits(ns):
-                return
-            try:
-                value = decoder(payload)
-            except DecodeError as exc:
-                MALFORMED.record(actual, str(exc))
-                return
-            deliver(ns, value)
-
-        return subscribe(self.session, key, _payload, on_payload)
+        return subscribe_namespaced(self.session, key, namespace, self.admits, decoder, deliver)
 
     def _agent_alive(self, sample: zenoh.Sample, announced: bool = True) -> None:
         key = str(sample.key_expr)

@@ -128,3 +128,23 @@ def namespace_of(key: str, topic_name: str) -> str:
     if not key.endswith(suffix):
         raise ValueError(f"key {key!r} does not carry topic {topic_name!r}")
     return key[: -len(suffix)]
+
+
+def _valid(ns: str) -> str | None:
+    try:
+        return check_namespace(ns)
+    except ValueError:
+        return None
+
+
+def ros_namespace(key: str, topic_name: str) -> str | None:
+    """The robot namespace of a ROS topic key (a wildcard subscriber's sample); None for a key of this
+    project's own ``arena/`` root or one whose prefix is no valid namespace."""
+    ns = namespace_of(key, topic_name)
+    return None if ns == ROOT or ns.startswith(ROOT + "/") else _valid(ns)
+
+
+def own_namespace(key: str, suffix: str) -> str | None:
+    """The namespace in ``arena/NS/<suffix>`` ('_' stands for none); None if it is no valid namespace."""
+    ns = key[len(ROOT) + 1: -len(suffix) - 1]
+    return "" if ns == "_" else _valid(ns)

@@ -126,3 +126,27 @@ def subscribe(session: zenoh.Session, key: str, decoder: Callable[[bytes], Any],
             errors.record(actual, exc)
 
     return session.declare_subscriber(key, on_sample)
+
+
+def subscribe_namespaced(session: zenoh.Session, key: str, namespace: Callable[[str], str | None],
+                         admits: Callable[[str], bool], decoder: Callable[[bytes], Any],
+                         deliver: Callable[[str, Any], None], counter: MalformedCounter = MALFORMED,
+                         errors: CallbackErrors = CALLBACK_ERRORS) -> zenoh.Subscriber:
+    """A wildcard subscriber over robots (``**/scan``, ``arena/**/agent/status``) that hands ``deliver(ns,
+    decoded)`` the messages of admitted namespaces only. ``namespace`` reads the robot namespace from the key
+    (None: no valid one, e.g. :func:`wire.keys.ros_namespace`) before the payload is decoded, so a message of a
+    namespace nobody follows costs a string test; a malformed payload of a followed one is counted as
+    :func:`subscribe` counts it."""
+
+    def on_payload(actual: str, payload: bytes) -> None:
+        ns = namespace(actual)
+        if ns is None or not admits(ns):
+            return
+        try:
+            value = decoder(payload)
+        except DecodeError as exc:
+            counter.record(actual, str(exc))
+            return
+        deliver(ns, value)
+
+    return subscribe(session, key, bytes, on_payload, counter, errors)
