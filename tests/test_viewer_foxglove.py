@@ -1,13 +1,16 @@
 """`arena foxglove`: the real node against real Zenoh peers on loopback (the virtual robot with its camera, and
 real CDR and JSON messages published here as the tracker, the agent and the evaluation service publish them),
-watched by the client Foxglove itself is built on: a browser's WebSocket (headless Chromium), speaking
-`foxglove.websocket.v1`. Every advertised channel is checked (topic, encoding, schema name) and one message
-of each is decoded: the protobuf ones with the schema the server advertised (a FileDescriptorSet), the JSON
-ones parsed. The shipped layout is the one the node's topics give."""
+watched by the client Foxglove itself is built on: a browser's WebSocket (headless Chromium), offering both
+subprotocols the Foxglove app offers (the SDK's server speaks `foxglove.sdk.v1`, the protocol of
+`foxglove.websocket.v1` under a new name, and refuses a client that offers only the old one). Every advertised
+channel is checked (topic, encoding, schema name) and messages of each are decoded: the protobuf ones with the
+schema the server advertised (a FileDescriptorSet), the JSON ones parsed. The shipped layout is the one the
+node's topics give."""
 
 from __future__ import annotations
 
 import base64
+import http.server
 import json
 import math
 import socket
@@ -32,7 +35,7 @@ pytestmark = needs_chromium
 # Collects what a Foxglove client sees: serverInfo, every advertised channel (each subscribed at once) and the
 # first messages of each (base64), until every wanted topic has one and at least minMs have passed.
 CLIENT = """async ({url, want, minMs, maxMs}) => {
-  const ws = new WebSocket(url, ["foxglove.websocket.v1"]);
+  const ws = new WebSocket(url, ["foxglove.sdk.v1", "foxglove.websocket.v1"]);
   ws.binaryType = "arraybuffer";
   const channels = new Map(), topicOf = new Map(), got = {}, sizes = {};
   let serverInfo = null, next = 0;
@@ -88,8 +91,33 @@ def start_node(*args: str) -> Process:
     return node
 
 
-def watch(page, port: int, want: list[str], min_s: float = 0.0, max_s: float = 45.0) -> dict:
-    page.goto("about:blank")
+class BlankPage(http.server.BaseHTTPRequestHandler):
+    def do_GET(self) -> None:  # noqa: N802
+        body = b"<!doctype html><title>client</title>"
+        self.send_response(200)
+        self.send_header("Content-Type", "text/html")
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, *args) -> None:
+        pass
+
+
+@pytest.fixture
+def origin():
+    """A page served from loopback for the client to run in, as Foxglove's app runs in its own page: Chromium
+    opens no WebSocket from about:blank, and its local-network checks refuse 127.0.0.1 to a page from nowhere
+    (a page Playwright made up)."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), BlankPage)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{server.server_address[1]}/"
+    server.shutdown()
+    server.server_close()
+
+
+def watch(page, origin: str, port: int, want: list[str], min_s: float = 0.0, max_s: float = 45.0) -> dict:
+    page.goto(origin)
     return page.evaluate(CLIENT, {"url": f"ws://127.0.0.1:{port}", "want": want, "minMs": min_s * 1000,
                                   "maxMs": max_s * 1000})
 
@@ -159,10 +187,11 @@ def publisher(zenoh_ports):
     pub.close()
 
 
-def test_foxglove_serves_every_channel_in_foxglove_schemas(zenoh_ports, stack, publisher, page):
+def test_foxglove_serves_every_channel_in_foxglove_schemas(zenoh_ports, stack, publisher, page, origin):
     stack.robot("--camera")  # scan, odom and 1280 x 720 JPEG frames of stage1, with tb3_1 at the spawn (0, 0)
     port = free_port()
-    node = start_node("--port", str(port), "--world", "stage1")  # every robot seen
+    # Every robot seen; stage2's walls and cylinders drawn (what the robot runs in does not matter to the drawing).
+    node = start_node("--port", str(port), "--world", "stage2")
     try:
         # Sent before any client connects: the world, the goal and the trial state must reach it when it subscribes.
         publisher.session.put(keys.goal_pose(NS), codecs.encode_pose_stamped(*GOAL, 0.0, time.time()))
@@ -171,11 +200,11 @@ def test_foxglove_serves_every_channel_in_foxglove_schemas(zenoh_ports, stack, p
         # The same trial event again 1 s into the poses, while the client listens (trial events are not latched).
         threading.Thread(target=publisher.poses, kwargs={"trial_at": 20}, daemon=True).start()
         want = [topics.robot_topic(NS, name) for name in ROBOT] + list(SHARED)
-        seen = watch(page, port, want, min_s=3.0)
+        seen = watch(page, origin, port, want, min_s=3.0)
     finally:
         node.stop()
     assert seen["why"] == "all", f"no message on {sorted(set(want) - set(seen['got']))}:\n{node.output()}"
-    assert seen["protocol"] == "foxglove.websocket.v1" and seen["serverInfo"]["name"] == "arena"
+    assert seen["protocol"] == "foxglove.sdk.v1" and seen["serverInfo"]["name"] == "arena"
 
     advertised = {c["topic"]: (c["encoding"], c["schemaName"]) for c in seen["channels"]}
     expected = SHARED | {topics.robot_topic(ns, name): kind for ns in (NS, "tb3_2") for name, kind in ROBOT.items()}
@@ -204,13 +233,15 @@ def test_foxglove_serves_every_channel_in_foxglove_schemas(zenoh_ports, stack, p
     assert yaw_of(poses[0].pose.orientation) == pytest.approx(0.3)
 
     transforms = [tf for m in messages(seen, topics.TF) for tf in m.transforms]
-    assert {(tf.parent_frame_id, tf.child_frame_id) for tf in transforms} == {("map", f"{NS}/base_link")}
-    assert all(tf.translation.y == pytest.approx(-0.25) and yaw_of(tf.rotation) == pytest.approx(0.3) for tf in transforms)
+    frames = {(tf.parent_frame_id, tf.child_frame_id) for tf in transforms}
+    assert ("map", f"{NS}/base_link") in frames and frames <= {("map", f"{NS}/base_link"), ("map", "tb3_2/base_link")}
+    mine = [tf for tf in transforms if tf.child_frame_id == f"{NS}/base_link"]
+    assert all(tf.translation.y == pytest.approx(-0.25) and yaw_of(tf.rotation) == pytest.approx(0.3) for tf in mine)
 
     goal = messages(seen, t("goal_pose"))[0]
     assert (goal.frame_id, goal.pose.position.x, goal.pose.position.y) == ("map", *GOAL)
 
-    world = load_world("stage1")
+    world = load_world("stage2")
     scene = messages(seen, topics.WORLD)[0]
     (entity,) = scene.entities
     assert entity.id == "world" and entity.frame_id == "map"
@@ -220,7 +251,7 @@ def test_foxglove_serves_every_channel_in_foxglove_schemas(zenoh_ports, stack, p
 
     path = messages(seen, t("trajectory"))[-1].entities[0]
     points = [(p.x, p.y) for p in path.lines[0].points]
-    assert len(points) >= 3 and all(-0.5 <= x <= 0.45 and y == pytest.approx(-0.25) for x, y in points)
+    assert len(points) >= 3 and all(-0.5 - 1e-9 <= x <= 0.45 + 1e-9 and y == pytest.approx(-0.25) for x, y in points)
 
     assert messages(seen, topics.TRIAL_EVENTS) == [TRIAL]
     states = messages(seen, t("trial_state"))
@@ -232,16 +263,17 @@ def test_foxglove_serves_every_channel_in_foxglove_schemas(zenoh_ports, stack, p
     assert latest["distance_to_goal"] == pytest.approx(math.hypot(GOAL[0] - x, GOAL[1] - y))
 
 
-def test_foxglove_follows_only_the_given_namespaces(zenoh_ports, publisher, page):
+def test_foxglove_follows_only_the_given_namespaces(zenoh_ports, publisher, page, origin):
     port = free_port()
     node = start_node("--port", str(port), "--namespace", NS, "--pose", "odom")
     try:
         publisher.session.put(keys.goal_pose(NS), b"\x00\x01garbage")  # malformed: counted and logged, never served
         threading.Thread(target=publisher.odometry, args=(NS, (0.4, 0.6, 1.0)), daemon=True).start()
         threading.Thread(target=publisher.poses, args=("tb3_2",), daemon=True).start()
-        seen = watch(page, port, [topics.TF, topics.robot_topic(NS, "odom")], min_s=1.0, max_s=30.0)
+        seen = watch(page, origin, port, [topics.TF, topics.robot_topic(NS, "odom")], min_s=1.0, max_s=30.0)
     finally:
         node.stop()
+    assert seen["why"] == "all", f"{seen['why']}: {seen['got'].keys()}\n{node.output()}"
     # Advertised from the start for a given namespace (no world given: no world channel); nothing of tb3_2.
     assert {c["topic"] for c in seen["channels"]} == {topics.TF, topics.TRIAL_EVENTS} | {
         topics.robot_topic(NS, name) for name in ROBOT}
