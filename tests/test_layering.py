@@ -23,6 +23,7 @@ def test_import_contracts_hold():
     ("evaluation.app", ["torch", "gymnasium", "sim", "agent.train", "tracker"]),
     ("tracker.node", ["torch", "gymnasium", "sim", "agent"]),
     ("agent.live_node", ["gymnasium", "sim", "agent.train"]),  # the live policy needs torch, not the simulator
+    ("viewer.bridge", ["torch", "gymnasium", "sim", "evaluation", "fastapi", "sqlalchemy"]),
 ])
 def test_a_process_loads_only_what_it_needs(module, absent):
     code = (f"import json, sys; import {module}; "

@@ -1,16 +1,14 @@
 """`arena foxglove`: the real node against real Zenoh peers on loopback (the virtual robot with its camera, and
 real CDR and JSON messages published here as the tracker, the agent and the evaluation service publish them),
-watched by the client Foxglove itself is built on: a browser's WebSocket (headless Chromium), offering both
-subprotocols the Foxglove app offers (the SDK's server speaks `foxglove.sdk.v1`, the protocol of
-`foxglove.websocket.v1` under a new name, and refuses a client that offers only the old one). Every advertised
-channel is checked (topic, encoding, schema name) and messages of each are decoded: the protobuf ones with the
-schema the server advertised (a FileDescriptorSet), the JSON ones parsed. The shipped layout is the one the
-node's topics give."""
+watched by the client Foxglove itself is built on: a browser's WebSocket (headless Chromium, through
+bench/foxglove_client.py; the SDK's server refuses a client that offers only the old `foxglove.websocket.v1`).
+Every advertised channel is checked (topic, encoding, schema name) and messages of each are decoded: the
+protobuf ones with the schema the server advertised (a FileDescriptorSet), the JSON ones parsed. The shipped
+layout is the one the node's topics give."""
 
 from __future__ import annotations
 
 import base64
-import http.server
 import json
 import math
 import socket
@@ -24,6 +22,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from helpers import PYTHON, REPO, free_port
 from web_stack import NS, Process, needs_chromium
 
+from bench.foxglove_client import loopback_origin, watch
 from domain.world import load_world
 from viewer import topics
 from viewer.layout import layout_json
@@ -31,48 +30,6 @@ from wire import codecs, keys
 from wire.session import ZenohOptions, open_session
 
 pytestmark = needs_chromium
-
-# Collects what a Foxglove client sees: serverInfo, every advertised channel (each subscribed at once) and the
-# first messages of each (base64), until every wanted topic has one and at least minMs have passed.
-CLIENT = """async ({url, want, minMs, maxMs}) => {
-  const ws = new WebSocket(url, ["foxglove.sdk.v1", "foxglove.websocket.v1"]);
-  ws.binaryType = "arraybuffer";
-  const channels = new Map(), topicOf = new Map(), got = {}, sizes = {};
-  let serverInfo = null, next = 0;
-  const b64 = (bytes) => { let s = ""; for (let i = 0; i < bytes.length; i += 8192)
-    s += String.fromCharCode.apply(null, bytes.subarray(i, i + 8192)); return btoa(s); };
-  const start = performance.now();
-  return await new Promise((resolve) => {
-    const done = (why) => { ws.close(); resolve({why, protocol: ws.protocol, serverInfo,
-                                                  channels: [...channels.values()], got, sizes}); };
-    setTimeout(() => done("maxMs"), maxMs);
-    const check = () => { if (performance.now() - start >= minMs && want.every((t) => got[t])) done("all"); };
-    setInterval(check, 100);
-    ws.onerror = () => done("error");
-    ws.onmessage = (ev) => {
-      if (typeof ev.data === "string") {
-        const m = JSON.parse(ev.data);
-        if (m.op === "serverInfo") serverInfo = m;
-        if (m.op === "advertise") {
-          const subs = [];
-          for (const c of m.channels) {
-            if (channels.has(c.id)) continue;
-            channels.set(c.id, c); topicOf.set(++next, c.topic); subs.push({id: next, channelId: c.id});
-          }
-          if (subs.length) ws.send(JSON.stringify({op: "subscribe", subscriptions: subs}));
-        }
-        return;
-      }
-      const view = new DataView(ev.data);
-      if (view.getUint8(0) !== 1) return;  // 1: message data (subscription id u32, log time u64, payload)
-      const topic = topicOf.get(view.getUint32(1, true));
-      const payload = new Uint8Array(ev.data, 13);
-      (got[topic] ??= []);
-      sizes[topic] = payload.length;
-      if (got[topic].length < (payload.length > 65536 ? 1 : 40)) got[topic].push(b64(payload));
-    };
-  });
-}"""
 
 ROBOT = {"tracked_pose": ("protobuf", "foxglove.PoseInFrame"), "odom": ("protobuf", "foxglove.PoseInFrame"),
          "scan": ("protobuf", "foxglove.LaserScan"), "goal_pose": ("protobuf", "foxglove.PoseInFrame"),
@@ -91,35 +48,10 @@ def start_node(*args: str) -> Process:
     return node
 
 
-class BlankPage(http.server.BaseHTTPRequestHandler):
-    def do_GET(self) -> None:  # noqa: N802
-        body = b"<!doctype html><title>client</title>"
-        self.send_response(200)
-        self.send_header("Content-Type", "text/html")
-        self.send_header("Content-Length", str(len(body)))
-        self.end_headers()
-        self.wfile.write(body)
-
-    def log_message(self, *args) -> None:
-        pass
-
-
 @pytest.fixture
 def origin():
-    """A page served from loopback for the client to run in, as Foxglove's app runs in its own page: Chromium
-    opens no WebSocket from about:blank, and its local-network checks refuse 127.0.0.1 to a page from nowhere
-    (a page Playwright made up)."""
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), BlankPage)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    yield f"http://127.0.0.1:{server.server_address[1]}/"
-    server.shutdown()
-    server.server_close()
-
-
-def watch(page, origin: str, port: int, want: list[str], min_s: float = 0.0, max_s: float = 45.0) -> dict:
-    page.goto(origin)
-    return page.evaluate(CLIENT, {"url": f"ws://127.0.0.1:{port}", "want": want, "minMs": min_s * 1000,
-                                  "maxMs": max_s * 1000})
+    with loopback_origin() as url:
+        yield url
 
 
 def decoder(channel: dict):
@@ -203,7 +135,7 @@ def test_foxglove_serves_every_channel_in_foxglove_schemas(zenoh_ports, stack, p
         seen = watch(page, origin, port, want, min_s=3.0)
     finally:
         node.stop()
-    assert seen["why"] == "all", f"no message on {sorted(set(want) - set(seen['got']))}:\n{node.output()}"
+    assert seen["why"] == "all", f"no message on {sorted(set(want) - set(seen['counts']))}:\n{node.output()}"
     assert seen["protocol"] == "foxglove.sdk.v1" and seen["serverInfo"]["name"] == "arena"
 
     advertised = {c["topic"]: (c["encoding"], c["schemaName"]) for c in seen["channels"]}
@@ -273,7 +205,7 @@ def test_foxglove_follows_only_the_given_namespaces(zenoh_ports, publisher, page
         seen = watch(page, origin, port, [topics.TF, topics.robot_topic(NS, "odom")], min_s=1.0, max_s=30.0)
     finally:
         node.stop()
-    assert seen["why"] == "all", f"{seen['why']}: {seen['got'].keys()}\n{node.output()}"
+    assert seen["why"] == "all", f"{seen['why']}: {seen['counts']}\n{node.output()}"
     # Advertised from the start for a given namespace (no world given: no world channel); nothing of tb3_2.
     assert {c["topic"] for c in seen["channels"]} == {topics.TF, topics.TRIAL_EVENTS} | {
         topics.robot_topic(NS, name) for name in ROBOT}

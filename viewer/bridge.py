@@ -1,5 +1,5 @@
 """The arena's live Zenoh traffic as Foxglove channels, in Foxglove's own schemas, so the Foxglove app opens it
-with no configuration (``arena foxglove``; the topics are :mod:`viewer.topics`').
+with no configuration (``arena foxglove``; the topics are in :mod:`viewer.topics`).
 
 A node of its own, not part of ``arena serve``: every part of arena is its own process over Zenoh, and this one
 only listens (it publishes nothing on Zenoh, so on the secure network it is a ``viewer``). It can run on the
@@ -11,8 +11,9 @@ and odometry poses (``foxglove.PoseInFrame``) with the decisive one as the ``map
 its scan (``foxglove.LaserScan`` in ``NS/base_link``, no-returns as NaN, which Foxglove does not draw), its goal,
 its trajectory since the trial began (``foxglove.SceneUpdate`` line strip, thinned), its trial state (JSON:
 the latest trial event, agent and tracker status, the distance to the goal), the trial events, and the world.
-The camera and scans are decoded only while a Foxglove client subscribes to them; state that changes rarely
-(world, goal, trajectory, trial state) is sent again to each new subscriber.
+The camera, scans and odometry (unless ``--pose odom``) are decoded only while a Foxglove client subscribes to
+them, so the node costs little while nobody watches; state that changes rarely (world, goal, trajectory, trial
+state) is sent again to each new subscriber.
 """
 
 from __future__ import annotations
@@ -93,6 +94,16 @@ def _json_object(payload: bytes) -> dict[str, Any]:
     return value
 
 
+def _decoded(key: str, decoder, payload: bytes):
+    """``decoder(payload)``, or None for a malformed payload, counted as :mod:`wire.subscriber` counts them (for
+    what is decoded only when a client watches it)."""
+    try:
+        return decoder(payload)
+    except DecodeError as exc:
+        MALFORMED.record(key, str(exc))
+        return None
+
+
 @dataclass
 class Robot:
     """One robot's channels and what the node remembers of it."""
@@ -126,7 +137,7 @@ class Bridge:
         self.camera_period = 1.0 / camera_fps if camera_fps else 0.0
         self._lock = threading.Lock()
         self._robots: dict[str, Robot] = {}
-        self._cameras: dict[str, list] = {}  # key -> [channel, monotonic time of the last frame sent]
+        self._cameras: dict[str, list] = {}  # key -> [channel, monotonic time the next frame is due]
         self._latched: dict[str, tuple[Any, Any]] = {}  # topic -> (channel, last message) sent again on subscribe
         self._resend: queue.SimpleQueue[str | None] = queue.SimpleQueue()
         self._too_many_logged = False
@@ -151,8 +162,7 @@ class Bridge:
         self._entities = [
             subscribe_namespaced(self.session, f"{ANY}/tracked_pose", ros("tracked_pose"), admits,
                                  codecs.decode_pose_stamped, lambda ns, p: self._on_pose(ns, "tracked_pose", p)),
-            subscribe_namespaced(self.session, f"{ANY}/odom", ros("odom"), admits, codecs.decode_odom,
-                                 lambda ns, o: self._on_pose(ns, "odom", o)),
+            subscribe_namespaced(self.session, f"{ANY}/odom", ros("odom"), admits, bytes, self._on_odom),
             subscribe_namespaced(self.session, f"{ANY}/scan", ros("scan"), admits, bytes, self._on_scan),
             subscribe_namespaced(self.session, f"{ANY}/goal_pose", ros("goal_pose"), admits,
                                  codecs.decode_pose_stamped, self._on_goal),
@@ -247,14 +257,21 @@ class Bridge:
         if state is not None:
             self._send_state(robot, state)
 
+    def _on_odom(self, ns: str, payload: bytes) -> None:
+        """Odometry at 30 Hz is decoded only when it places the robot or a client watches it."""
+        robot = self._robot(ns)
+        if robot is None or (self.pose_source != "odom" and not robot.channels["odom"].has_sinks()):
+            return
+        odom = _decoded(keys.odom(ns), codecs.decode_odom, payload)
+        if odom is not None:
+            self._on_pose(ns, "odom", odom)
+
     def _on_scan(self, ns: str, payload: bytes) -> None:
         robot = self._robot(ns)
         if robot is None or not robot.channels["scan"].has_sinks():
             return
-        try:
-            scan = codecs.decode_scan(payload)
-        except DecodeError as exc:
-            MALFORMED.record(keys.scan(ns), str(exc))
+        scan = _decoded(keys.scan(ns), codecs.decode_scan, payload)
+        if scan is None:
             return
         ranges = np.where(valid_returns(scan.ranges, scan.range_min, scan.range_max), scan.ranges, np.nan)
         end = scan.angle_min + scan.angle_increment * (len(ranges) - 1)
@@ -336,13 +353,13 @@ class Bridge:
                     return
                 camera = self._cameras[key] = [CompressedImageChannel(topics.camera_topic(key), context=self.context),
                                                -math.inf]
-            channel, last = camera
-            if not channel.has_sinks() or now - last < self.camera_period:
+            channel, due = camera
+            if not channel.has_sinks() or now < due:
                 return
-            camera[1] = now
-        try:
-            data, t, fmt = codecs.decode_compressed_image(payload)
-        except DecodeError as exc:
-            MALFORMED.record(key, str(exc))
+            # On a schedule of camera_period (30 fps thinned to 10 is 10, not every 4th frame), restarted when late.
+            camera[1] = due + self.camera_period if now - due < self.camera_period else now + self.camera_period
+        image = _decoded(key, codecs.decode_compressed_image, payload)
+        if image is None:
             return
+        data, t, fmt = image
         channel.log(CompressedImage(timestamp=stamp(t), frame_id="camera", data=data, format=fmt))
