@@ -4,8 +4,9 @@ one Foxglove client subscribed to every channel.
 The virtual robot (`arena sim robot`, realistic models, stage2, with its 1280 x 720 camera at 30 frames per
 simulated second) runs as its own process; this process plays the other parts over real Zenoh: the tracker (the
 robot's truth republished as ``tracked_pose``, every physics tick, 30 Hz), the agent (``cmd_vel`` turning in a
-0.33 m circle at 10 Hz, its status at 5 Hz), the tracker's status (10 Hz) and the service (a goal and a
-``trial_started`` event). `arena foxglove --namespace tb3_1 --world stage2` serves it. Windows of ``--duration``
+0.33 m circle at 10 Hz, its status at 5 Hz), the tracker's status (10 Hz) and the service (a goal, and a
+``trial_started`` event at the start of each window, so a trajectory holds one window's driving, as a trial
+ends within its 100 s timeout). `arena foxglove --namespace tb3_1 --world stage2` serves it. Windows of ``--duration``
 s alternate, ``--runs`` times: no client, then one client (headless Chromium through bench/foxglove_client.py,
 subscribed to every channel, the camera thinned to the node's default 10 fps). Figures: the node's CPU time
 (user + system, all threads, psutil) per simulated minute, median and range over the runs; what the client
@@ -58,11 +59,14 @@ class Parts:
         self.pose.put(codecs.encode_pose_stamped(o.x, o.y, o.yaw, o.t))
 
     def start(self) -> None:
-        now = time.time()
-        self.session.put(keys.goal_pose(NS), codecs.encode_pose_stamped(1.2, 1.2, 0.0, now))
-        self.session.put(keys.trial_events(), json.dumps({"type": "trial_started", "ns": NS, "trial_id": 1,
-                                                          "goal": [1.2, 1.2], "state": "running"}))
+        self.session.put(keys.goal_pose(NS), codecs.encode_pose_stamped(1.2, 1.2, 0.0, time.time()))
+        self.trial(1)
         self._thread.start()
+
+    def trial(self, trial_id: int) -> None:
+        """A trial starts (its trajectory with it): one per window, as trials end within 100 s."""
+        self.session.put(keys.trial_events(), json.dumps({"type": "trial_started", "ns": NS, "trial_id": trial_id,
+                                                          "goal": [1.2, 1.2], "state": "running"}))
 
     def _run(self) -> None:
         tick = 0
@@ -112,9 +116,11 @@ def main() -> None:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=["--headless=new", "--no-sandbox", "--disable-gpu"])
             page = browser.new_page()
             for run in range(args.runs):
+                parts.trial(2 * run + 1)
                 before = cpu_seconds(proc)
                 time.sleep(args.duration)
                 cpu["no client"].append((cpu_seconds(proc) - before) / sim_minutes)
+                parts.trial(2 * run + 2)
                 before = cpu_seconds(proc)
                 seen = watch(page, origin, port, [], min_s=args.duration, max_s=args.duration + 30, keep=0)
                 cpu["one client"].append((cpu_seconds(proc) - before) / sim_minutes)
@@ -135,8 +141,9 @@ def main() -> None:
         "## Foxglove live (`arena foxglove`)",
         f"`arena foxglove --namespace {NS} --world {WORLD}` serving one virtual robot (realistic models, 1280 x 720 "
         "camera at 30 frames per simulated second, scan at 5 Hz, odometry and a tracked pose at 30 Hz, statuses, a "
-        f"trial), speed {args.speed:g}; {args.runs} windows of {args.duration:g} s of each kind, alternating. The node's "
-        "CPU time (user + system, all threads) per simulated minute; \"of one core\" is the median over the window.",
+        f"trial starting with each window), speed {args.speed:g}; {args.runs} windows of {args.duration:g} s of each "
+        "kind, alternating. The node's CPU time (user + system, all threads) per simulated minute; \"of one core\" is "
+        "the median over the window.",
         table(["client", "CPU s per simulated minute (median)", "range", "of one core"], rows),
         f"What the one client received per simulated minute (median; {mb:.1f} MB in all, the camera thinned to 10 fps):",
         table(["topic", "messages"], per_minute),

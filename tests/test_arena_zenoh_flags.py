@@ -8,7 +8,7 @@ from arena.cli import build_parser
 from arena.demo import zenoh_flags
 
 LONG_RUNNING = [["demo"], ["reproduce"], ["serve"], ["sim", "robot"], ["sim", "camera"], ["agent", "run"],
-                ["tracker", "run"]]
+                ["tracker", "run"], ["foxglove"]]
 
 
 @pytest.mark.parametrize("command", LONG_RUNNING, ids=" ".join)

@@ -241,4 +241,6 @@ def test_the_shipped_layout_shows_what_the_node_serves():
         return {value.split(".")[0]} if isinstance(value, str) and value.startswith("/") else set()
 
     topics_named = named(json.loads(shipped.read_text()))
-    assert {"/camera/image_raw/compressed", topics.WORLD, f"/{NS}/scan", f"/{NS}/trial_state"} <= topics_named <= served
+    replayed = {topics.robot_topic(NS, topics.REPLAY_TRAJECTORY)}  # what a trial's MCAP export holds besides
+    assert {"/camera/image_raw/compressed", topics.WORLD, f"/{NS}/scan", f"/{NS}/trial_state"} <= topics_named
+    assert topics_named <= served | replayed, topics_named - served - replayed

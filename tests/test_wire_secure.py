@@ -84,7 +84,8 @@ def test_the_access_control_is_the_deploy_routers():
 @pytest.mark.parametrize(("command", "role"), [
     (["sim", "robot"], "robot"), (["sim", "camera", "--robot", "0=tb3_1"], "robot"),
     (["agent", "run", "--model", "m"], "agent"), (["tracker", "run", "--world", "stage1", "--camera", "c.yaml"], "tracker"),
-    (["serve"], "evaluation"), (["health", "--liveliness", "arena/tb3_1/agent/alive"], "viewer")], ids=lambda v: str(v))
+    (["serve"], "evaluation"), (["health", "--liveliness", "arena/tb3_1/agent/alive"], "viewer"), (["foxglove"], "viewer")],
+    ids=lambda v: str(v))
 def test_each_part_joins_as_its_commands_role(command, role, tmp_path):
     opts = zenoh_options(build_parser().parse_args([*command, "--secure", "--secure-dir", str(tmp_path)]))
     assert (opts.secure, opts.role) == (str(tmp_path), role)

@@ -1,7 +1,8 @@
 """The Foxglove layout shipped as ``deploy/foxglove/arena-layout.json`` (``arena foxglove --write-layout``),
 built with the SDK's layout types from the topics the node serves: a 3D panel in ``map`` (world, robots,
-scans, goals, trajectories), the camera, the trial state and a plot of the distance to the goal. The same
-topic names are in a trial's MCAP export, so the layout serves replays too (what the file holds)."""
+scans, goals, trajectories), the camera, the trial state and a plot of the distance to the goal. A trial's MCAP
+export uses the same names where it holds the same thing (``/NS/goal_pose``, ``/NS/scan``), and the layout also
+shows its stored trajectory (``/NS/trajectory/tracker``), so it serves replays too."""
 
 from __future__ import annotations
 
@@ -19,7 +20,9 @@ def build(namespaces: list[str]) -> fl.Layout:
         robot_topics |= {t("scan"): fl.BaseRendererLaserScanTopicSettings(visible=True, point_size=4),
                          t("goal_pose"): fl.BaseRendererPoseTopicSettings(visible=True),
                          t("tracked_pose"): fl.BaseRendererPoseTopicSettings(visible=True),
-                         t("trajectory"): fl.BaseRendererSceneUpdateTopicSettings(visible=True)}
+                         t("trajectory"): fl.BaseRendererSceneUpdateTopicSettings(visible=True),
+                         t(topics.REPLAY_TRAJECTORY): fl.BaseRendererPoseTopicSettings(visible=True, type="axis",
+                                                                                      axis_scale=0.05)}
     three_d = fl.ThreeDeePanel(title="arena (map)", config=fl.ThreeDeeConfig(
         follow_tf=topics.MAP, fixed_frame=topics.MAP, follow_mode="follow-none", topics=robot_topics,
         camera_state=fl.ThreeDeeCameraState(perspective=False, distance=6.0, phi=0.0, theta_offset=0.0)))

@@ -23,6 +23,11 @@ ROBOT_TOPICS = {
 }
 
 
+# What a trial's MCAP export (evaluation/mcap_export.py) holds besides those names: the stored trajectory samples as
+# geometry_msgs/PoseStamped in map, per pose source; the layout shows the decisive one's so a replay draws the path.
+REPLAY_TRAJECTORY = "trajectory/tracker"
+
+
 def robot_topic(ns: str, name: str) -> str:
     return f"/{ns}/{name}" if ns else f"/{name}"
 
