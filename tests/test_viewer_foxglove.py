@@ -216,6 +216,24 @@ def test_foxglove_follows_only_the_given_namespaces(zenoh_ports, publisher, page
     assert node.proc.returncode == 0, node.output()
 
 
+def test_foxglove_draws_the_world_of_each_trials_session(zenoh_ports, stack, publisher, page, origin, tmp_path):
+    service = stack.service(tmp_path / "service", "--no-runner")  # the real service: sessions and worlds over HTTP
+    session = service.api.post("/api/sessions", json={"name": "fox", "world": "stage2", "algorithm": "ddqn"})
+    assert session.status_code == 201, session.text
+    port = free_port()
+    node = start_node("--port", str(port), "--namespace", NS, "--world", "stage1", "--service", service.url)
+    try:
+        publisher.put_json(keys.trial_events(), TRIAL | {"session_id": session.json()["id"]})
+        seen = watch(page, origin, port, [topics.WORLD], min_s=3.0, max_s=30.0)
+    finally:
+        node.stop()
+    assert seen["why"] == "all", f"{seen['why']}: {seen['counts']}\n{node.output()}"
+    (entity,) = messages(seen, topics.WORLD)[-1].entities  # stage1 (no cylinders) replaced by the session's stage2
+    stage2 = load_world("stage2")
+    assert entity.id == "world" and len(entity.cubes) == len(stage2.walls)
+    assert len(entity.cylinders) == len(stage2.cylinders) > 0, node.output()
+
+
 def test_foxglove_refuses_a_port_in_use(zenoh_ports):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -10,7 +10,8 @@ What it forwards: camera frames (``foxglove.CompressedImage``, thinned to ``came
 and odometry poses (``foxglove.PoseInFrame``) with the decisive one as the ``map -> NS/base_link`` transform,
 its scan (``foxglove.LaserScan`` in ``NS/base_link``, no-returns as NaN, which Foxglove does not draw), its goal,
 its trajectory since the trial began (``foxglove.SceneUpdate`` line strip, thinned), its trial state (JSON:
-the latest trial event, agent and tracker status, the distance to the goal), the trial events, and the world.
+the latest trial event, agent and tracker status, the distance to the goal), the trial events, and the world
+(``--world``, or each trial's session's world read from the evaluation service with ``--service``).
 The camera, scans and odometry (unless ``--pose odom``) are decoded only while a Foxglove client subscribes to
 them, so the node costs little while nobody watches; state that changes rarely (world, goal, trajectory, trial
 state) is sent again to each new subscriber.
@@ -44,6 +45,7 @@ from domain.scan import valid_returns
 from domain.world import World
 from viewer import topics
 from viewer.scene import planar_pose, trajectory_scene, world_scene, yaw_quaternion
+from viewer.worlds import SessionWorlds
 from wire import codecs, keys
 from wire.codecs import DecodeError
 from wire.subscriber import MALFORMED, decode_json, subscribe, subscribe_namespaced
@@ -127,7 +129,8 @@ class Bridge:
     follow (None: every one seen)."""
 
     def __init__(self, session: zenoh.Session, context: foxglove.Context, namespaces: list[str] | None = None,
-                 pose_source: str = "tracker", world: World | None = None, camera_fps: float = 10.0) -> None:
+                 pose_source: str = "tracker", world: World | None = None, camera_fps: float = 10.0,
+                 service: str | None = None, token: str | None = None) -> None:
         if pose_source not in ("tracker", "odom"):
             raise ValueError(f"pose source must be tracker or odom, got {pose_source!r}")
         if camera_fps < 0 or not math.isfinite(camera_fps):
@@ -143,7 +146,9 @@ class Bridge:
         self._too_many_logged = False
         self.tf = FrameTransformsChannel(topics.TF, context=context)
         self.trial_events = json_channel(topics.TRIAL_EVENTS, TRIAL_EVENTS_SCHEMA, context)
-        self.world_channel = SceneUpdateChannel(topics.WORLD, context=context) if world is not None else None
+        follows = service is not None
+        self.world_channel = SceneUpdateChannel(topics.WORLD, context=context) if world or follows else None
+        self.sessions = SessionWorlds(service, self.show_world, token) if follows else None
         for ns in sorted(self.followed or ()):
             self._robot(ns)
         self._entities: list = []
@@ -152,8 +157,8 @@ class Bridge:
     # --- lifecycle ------------------------------------------------------------------------------------
 
     def start(self) -> None:
-        if self.world_channel is not None:
-            self._latch(topics.WORLD, self.world_channel, world_scene(self.world, time.time()))
+        if self.world is not None:
+            self.show_world(self.world)
         self._worker.start()
         admits = self._admits
         ros = lambda topic: lambda key: keys.ros_namespace(key, topic)  # noqa: E731
@@ -179,6 +184,13 @@ class Bridge:
             entity.undeclare()
         self._entities = []
         self._resend.put(None)
+        if self.sessions is not None:
+            self.sessions.close()
+
+    def show_world(self, world: World) -> None:
+        """Draw ``world`` (replacing the one drawn), now and for every client that subscribes later."""
+        self.world = world
+        self._latch(topics.WORLD, self.world_channel, world_scene(world, time.time()))
 
     # --- Foxglove server listener: a new subscriber gets the latched state --------------------------------
 
@@ -305,6 +317,9 @@ class Bridge:
 
     def _on_trial_event(self, key: str, event: dict) -> None:
         self.trial_events.log(finite(event))
+        session_id = event.get("session_id")
+        if self.sessions is not None and type(session_id) is int and session_id > 0:
+            self.sessions.follow(session_id)
         try:
             ns = keys.check_namespace(str(event.get("ns", "")))
         except ValueError:

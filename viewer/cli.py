@@ -25,6 +25,11 @@ def register(subparsers) -> None:
     p.add_argument("--namespace", action="append", metavar="NS",
                    help="a robot to serve (repeatable; default: every robot seen, up to 32)")
     p.add_argument("--world", help="the world whose walls and cylinders to draw (a shipped name or a YAML file)")
+    p.add_argument("--service", metavar="URL",
+                   help="the evaluation service (e.g. http://127.0.0.1:8000): draw the world of each trial's session, "
+                        "as it reads it (replaces --world from the first trial on)")
+    p.add_argument("--token-file", type=Path, metavar="FILE",
+                   help="the service's API token file, for a service on another machine (reading is open on loopback)")
     p.add_argument("--pose", choices=["tracker", "odom"], default="tracker",
                    help="the pose that places each robot in map (its /tf and trajectory; default: tracker, as "
                         "arena serve decides trials)")
@@ -58,12 +63,15 @@ def run(args: argparse.Namespace) -> int:
     from wire.options import zenoh_options
     from wire.session import open_session
 
+    if args.token_file and not args.service:
+        raise ValueError("--token-file: only with --service")
     world = load_world(args.world) if args.world else None
     shutdown = Shutdown()
     context = foxglove.Context()
     session = open_session(zenoh_options(args))
     try:
-        bridge = Bridge(session, context, namespaces, args.pose, world, args.camera_fps)
+        bridge = Bridge(session, context, namespaces, args.pose, world, args.camera_fps, service=args.service,
+                        token=args.token_file.read_text().strip() if args.token_file else None)
         try:
             server = foxglove.start_server(name="arena", host=args.host, port=args.port, context=context,
                                            server_listener=bridge)
