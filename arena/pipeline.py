@@ -116,9 +116,11 @@ class Pipeline:
                     *whitelist, ready="ready")
 
     def start_foxglove(self, port: int, world: str | None = None) -> Child:
-        """``arena foxglove`` on ``ws://127.0.0.1:PORT`` for the pipeline's robot, drawing ``world``."""
+        """``arena foxglove`` on ``ws://127.0.0.1:PORT`` for the pipeline's robot, drawing ``world`` and then each
+        trial's session's world, read from the pipeline's service."""
         return self._start("foxglove", "foxglove", "--port", str(port), "--namespace", self.namespace,
-                           *(["--world", world] if world else []), ready="ready")
+                           "--service", f"http://127.0.0.1:{self.port}", *(["--world", world] if world else []),
+                           ready="ready")
 
     def start_agent(self, model: str, pose: str = "tracker", namespace: str | None = None) -> Child:
         """The live agent of ``namespace`` (default: the pipeline's robot); its part is ``agent`` for the
