@@ -240,6 +240,7 @@ def _free_port() -> int:
 
 def session(args) -> str:
     """An unattended no-teleport session on the real processes; its figures as markdown."""
+    from arena.demo import model_refs
     from arena.pipeline import Pipeline
     from bench.report import table
     from wire import codecs, keys
@@ -275,13 +276,16 @@ def session(args) -> str:
             subscribe(watcher, keys.sim_event(ns), decode_json, on_sim)]
     wall = time.perf_counter()
     per_goal = max(1, args.session // len(world.evaluation_goals))
+    refs = model_refs(args.models) if args.models else ()
+    if refs:  # one counterbalanced session of them all: ``per_goal`` trials per goal in all, shared out
+        per_goal = max(1, per_goal // len(refs))
     try:
         with Pipeline(Path(tempfile.mkdtemp(prefix="arena-returns-")), port=_free_port(), speed=args.speed) as pipe:
             pipe.start_service(extra=["--no-teleport"])
             pipe.start_scene(args.world)
-            pipe.start_agent(args.model)
+            pipe.start_agent(list(args.models) if refs else args.model)
             done = pipe.run_session(name="returns bench", world=args.world, algorithm=args.model.split("_")[0],
-                                    model=args.model, trials_per_goal=per_goal,
+                                    model=args.model, trials_per_goal=per_goal, models=refs,
                                     progress=lambda d, n: print(f"  trials done: {d}/{n}", flush=True))
             deadline = time.monotonic() + 120  # the drive back after the last trial
             while time.monotonic() < deadline:
@@ -311,8 +315,8 @@ def session(args) -> str:
             ["start position error vs truth, mm: median / p95 / max", _stats([o * 1000 for o, _ in starts], "{:.0f}")],
             ["start heading error vs truth, deg: median / p95 / max", _stats([d for _, d in starts], "{:.1f}")],
             ["wall time, s", f"{time.perf_counter() - wall:.0f}"]]
-    command = (f"bench/returns.py --session {args.session} --world {args.world} --model {args.model} "
-               f"--speed {args.speed:g}")
+    which = f"--models {' '.join(args.models)}" if refs else f"--model {args.model}"
+    command = f"bench/returns.py --session {args.session} --world {args.world} {which} --speed {args.speed:g}"
     return table(["unattended no-teleport session", "figure"], rows) + f"\n\nCommand: `{command}`"
 
 
@@ -327,6 +331,8 @@ def main() -> None:
                                                                   "real processes (a multiple of the world's goals)")
     parser.add_argument("--world", default="stage1", help="with --session: the world (default stage1)")
     parser.add_argument("--speed", type=float, default=1.0, help="with --session: simulation speed")
+    parser.add_argument("--models", nargs="+", metavar="MODEL", help="with --session: one counterbalanced (ABBA) "
+                                                                     "session of these models instead of --model")
     args = parser.parse_args()
     start = time.perf_counter()
     config = RunnerConfig(sim=True, teleport=False)
