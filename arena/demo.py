@@ -14,6 +14,7 @@ from pathlib import Path
 
 from arena.pipeline import Pipeline
 from arena.processes import arena_argv
+from evaluation.runner_options import camera_rate
 from wire.options import add_zenoh_args, zenoh_argv, zenoh_options
 
 
@@ -38,6 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "the model trained in stage 2)")
     p.add_argument("--trials", type=int, default=4, help="trials per evaluation goal (default 4, as in the paper)")
     p.add_argument("--exit", action="store_true", help="stop when the session is done instead of serving until Ctrl-C")
+    p.add_argument("--record-camera", type=camera_rate, metavar="off|RATE",
+                   help="camera frames per second each trial stores (passed to `arena serve`; default: 10); off: none")
     add_pipeline_args(p)
     p.set_defaults(func=run_demo)
 
@@ -80,7 +83,9 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"==> secure Zenoh network: a part joins it only with {' '.join(every_part)} (passwords there, 0600)",
                   flush=True)
         print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({model})", flush=True)
-        pipe.start_service(extra=service_only)
+        record = [] if args.record_camera is None else ["--record-camera", f"{args.record_camera:g}" if args.record_camera
+                                                        else "off"]
+        pipe.start_service(extra=service_only + record)
         pipe.start_scene(args.world, ideal=args.ideal)
         pipe.start_agent(model)
         url = f"http://127.0.0.1:{args.port}/"

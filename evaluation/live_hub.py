@@ -19,6 +19,10 @@ for everyone.
   (``trial_id`` set), append it to the trail.
 - ``agent`` {ns, alive, status}, ``tracker`` {ns, status}, ``scan`` {ns, t, angle_min, angle_increment,
   ranges} (decimated, with ``?scan=true`` only).
+- ``camera`` {key, t, frames, recording} (with ``?camera=true`` only): once on connect (``t`` null while no frame
+  came yet), then when a new frame came, at most :data:`CAMERA_RATE` a second per client. The frame itself is
+  ``GET /api/live/camera`` (the newest, decoded once whoever asks), so a browser fetches the next image only when
+  it has drawn the last; the tracker's detections to draw on it travel in ``tracker`` (``status.corners``).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import asyncio
 import math
 import secrets
 import threading
+import time
 from collections import deque
 from collections.abc import AsyncIterator
 from typing import Any
@@ -34,10 +39,12 @@ from typing import Any
 from sse_starlette import JSONServerSentEvent
 
 from domain.json_safe import finite
+from evaluation.camera import image_of
 from evaluation.namespaces import LruMap
 from wire.codecs import Scan
 
 STATE_CHANNELS = ("trial", "pose", "agent", "tracker")  # sent in this order, trail replay after "trial"
+CAMERA_RATE = 10.0  # most camera events (so frames fetched) per client and second
 
 
 class _Robot:
@@ -50,7 +57,7 @@ class _Robot:
 
 class LiveHub:
     def __init__(self, max_rate: float = 15.0, scan_beams: int = 90, trail_limit: int = 20_000,
-                 max_robots: int = 64) -> None:
+                 max_robots: int = 64, camera: str | None = None, recording: float | None = None) -> None:
         if not (max_rate > 0 and scan_beams >= 1 and trail_limit >= 1):
             raise ValueError(f"invalid live settings: max_rate={max_rate}, scan_beams={scan_beams}, "
                              f"trail_limit={trail_limit}")
@@ -60,6 +67,10 @@ class LiveHub:
         self._lock = threading.Lock()
         self._seq = 0
         self._robots: LruMap[_Robot] = LruMap(max_robots)
+        self.camera_key, self.recording = camera, recording  # the camera's key; frames/s each trial records
+        self._frame: tuple[int, float, bytes, float] | None = None  # newest camera frame: seq, t, raw, received
+        self._frames = 0
+        self._image: tuple[int, tuple[bytes, str, float]] | None = None  # the newest frame decoded, by seq
 
     # --- feeding (any thread) -------------------------------------------------------------------------
 
@@ -115,6 +126,13 @@ class LiveHub:
         with self._lock:
             self._set(ns, "scan", data)
 
+    def camera(self, raw: bytes, t: float) -> None:
+        """The camera's newest frame, kept as received (decoded only when a client asks for it)."""
+        with self._lock:
+            self._seq += 1
+            self._frames += 1
+            self._frame = (self._seq, t, raw, time.monotonic())
+
     def close(self) -> None:
         self.closed = True
 
@@ -154,20 +172,57 @@ class LiveHub:
         return {"ns": ns, "trial_id": robot.trail_trial, "points": points, "complete": complete}
 
     def state(self, robots: set[str] | None = None) -> dict[str, Any]:
-        """The latest value of every channel of every robot (for clients that poll)."""
+        """The latest value of every channel of every robot (for clients that poll), and the camera's."""
         with self._lock:
-            return {"epoch": self.epoch, "position": self._seq, "robots": {
+            camera = self._camera_status()
+            if self._frame is not None:
+                camera["age_s"] = round(time.monotonic() - self._frame[3], 3)
+            return {"epoch": self.epoch, "position": self._seq, "camera": camera, "robots": {
                 ns: {channel: data for channel, (_, data) in robot.channels.items()}
                 for ns, robot in self._robots.items() if robots is None or ns in robots}}
 
+    def _camera_status(self) -> dict[str, Any]:
+        """The caller holds the lock."""
+        return {"key": self.camera_key, "t": self._frame[1] if self._frame else None, "frames": self._frames,
+                "recording": self.recording}
+
+    def camera_seq(self) -> int:
+        with self._lock:
+            return self._frame[0] if self._frame else 0
+
+    def camera_event(self) -> dict[str, Any]:
+        with self._lock:
+            return self._camera_status()
+
+    def camera_image(self) -> tuple[bytes, str, float] | None:
+        """The newest frame as (image bytes, media type, capture time); None before the first. Raises
+        :class:`wire.codecs.DecodeError` when it is not a JPEG or PNG CompressedImage."""
+        with self._lock:
+            frame, cached = self._frame, self._image
+        if frame is None:
+            return None
+        if cached is not None and cached[0] == frame[0]:
+            return cached[1]
+        image = image_of(frame[2])
+        with self._lock:
+            self._image = (frame[0], image)
+        return image
+
     async def events(self, robots: set[str] | None, rate: float, scans: bool,
-                     last_event_id: str | None) -> AsyncIterator[JSONServerSentEvent]:
-        """One client's stream: current state and trail replay first, then changes at ``rate`` Hz."""
+                     last_event_id: str | None, camera: bool = False) -> AsyncIterator[JSONServerSentEvent]:
+        """One client's stream: current state and trail replay first, then changes at ``rate`` Hz; with
+        ``camera`` the camera's status first and on new frames, at most :data:`CAMERA_RATE` Hz."""
         period = 1.0 / min(rate, self.max_rate)
         seen: dict[tuple[str, str], int] = {}
         replay, after = True, self.position(last_event_id)
+        camera_seen, camera_sent = -1, -math.inf
         while not self.closed:
             position, changes = self.collect(robots, seen, scans, after, replay)
+            if camera and self.camera_key is not None and time.monotonic() - camera_sent >= 1 / CAMERA_RATE:
+                seq = self.camera_seq()
+                if seq != camera_seen:
+                    camera_seen, camera_sent = seq, time.monotonic()
+                    changes.append(("camera", self.camera_event()))
             event_id = self.event_id(position)
             for kind, data in changes:
                 yield JSONServerSentEvent(data, event=kind, id=event_id)

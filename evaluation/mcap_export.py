@@ -4,7 +4,9 @@ full message definitions, message encoding ``cdr``).
 Topics (``/NS`` is the robot namespace, empty for none):
 
 - ``/NS/trajectory/<source>`` geometry_msgs/PoseStamped in frame ``map``: the stored trajectory samples.
-- ``/NS/<topic>`` for every message the runner logged (scan, cmd_vel, goal_pose, ...), bytes as received.
+- ``/NS/<topic>`` for every message the runner logged (scan, cmd_vel, goal_pose, the overhead camera's thinned
+  frames on ``/NS/camera/image_raw/compressed`` as sensor_msgs/CompressedImage: Foxglove shows them as video), bytes
+  as received, at their stored times (a camera frame's: its capture stamp).
 - ``/NS/goal_pose`` is synthesised at the trial's start from the trial's goal if the runner logged none.
 
 A metadata record ``arena.trial`` carries the session and trial fields.

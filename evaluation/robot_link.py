@@ -8,6 +8,9 @@ here beyond its namespace: a session's or ``arena serve --robot``'s (``admits``,
 The bus starts in two steps: building it declares nothing, :meth:`RobotBus.start` declares the subscribers,
 so the listener is complete (its ``bus`` attribute included) before the first callback, which for the
 agents' liveliness history comes at once.
+With ``camera`` (a key), the overhead camera's frames go to ``on_camera`` raw, with their capture stamp read
+from the header alone (:func:`wire.codecs.header_stamp`): decoding 30 frames a second is left to the few
+that are recorded or viewed (:mod:`evaluation.camera`).
 Decoded messages, with their raw CDR bytes for the trial's message log, go to a :class:`BusListener`.
 The runner never publishes ``cmd_vel``: it sends goals (``goal_pose``) and ``{"command": "stop"}`` to the
 agent, and resets virtual robots through their ``sim/reset`` queryable.
@@ -39,6 +42,7 @@ class BusListener(Protocol):
     def on_tracker_status(self, ns: str, status: dict[str, Any]) -> None: ...
     def on_agent_alive(self, ns: str, alive: bool, announced: bool = True) -> None: ...
     def on_sim_event(self, ns: str, event: dict[str, Any]) -> None: ...
+    def on_camera(self, raw: bytes, t: float) -> None: ...  # a CompressedImage as received, its capture time
 
 
 class ResetError(RuntimeError):
@@ -90,8 +94,8 @@ def _own(suffix: str) -> Callable[[str], str | None]:
 
 class RobotBus:
     def __init__(self, session: zenoh.Session, listener: BusListener,
-                 admits: Callable[[str], bool] = lambda ns: True) -> None:
-        self.session, self.listener, self.admits = session, listener, admits
+                 admits: Callable[[str], bool] = lambda ns: True, camera: str | None = None) -> None:
+        self.session, self.listener, self.admits, self.camera = session, listener, admits, camera
         self._entities: list = []
 
     def start(self) -> None:
@@ -113,6 +117,9 @@ class RobotBus:
             self.session.liveliness().declare_subscriber(f"{root}/{ANY}/agent/alive", self._agent_alive,
                                                          history=True),
         ]
+        if self.camera is not None:
+            self._entities.append(subscribe(self.session, self.camera, _with_raw(codecs.header_stamp),
+                                            lambda _key, v: listener.on_camera(*v)))
 
     # --- incoming -------------------------------------------------------------------------------------
 

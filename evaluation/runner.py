@@ -1,7 +1,8 @@
 """The trial runner: sends a goal, follows the robot over Zenoh, ends the trial by the paper's rules.
 
 Starting a trial publishes the goal to the robot's agent and starts the clock. Every pose (the decisive
-source and the other one), scan and command that follows is recorded for the trial; the first of
+source and the other one), scan, command and (thinned) overhead camera frame (:mod:`evaluation.camera`) that
+follows is recorded for the trial; the first of
 success, collision (footprint on the world's geometry, stall, scan or out of the arena) and timeout ends it
 (:mod:`evaluation.outcomes`, applied by :class:`evaluation.trial_watch.TrialWatch`), and the agent is told to
 stop. A trial is interrupted, not continued, when the tracker loses the robot, no pose came for
@@ -35,6 +36,7 @@ from typing import Any
 import zenoh
 
 from domain.world import World
+from evaluation.camera import CameraRecorder
 from evaluation.live_hub import LiveHub
 from evaluation.models import Outcome
 from evaluation.namespaces import LruMap, TrackedNamespaces
@@ -64,8 +66,11 @@ class Runner:
     def __init__(self, store: Store, session: zenoh.Session, config: RunnerConfig | None = None,
                  worlds_dir: Path | None = None) -> None:
         self.store, self.session, self.config, self.worlds_dir = store, session, config or RunnerConfig(), worlds_dir
-        self.hub = LiveHub(max_rate=self.config.live_rate, max_robots=self.config.max_robots)
+        camera_key = keys.camera_image(self.config.camera)
+        self.hub = LiveHub(max_rate=self.config.live_rate, max_robots=self.config.max_robots, camera=camera_key,
+                           recording=self.config.record_camera)
         self.writer = TrialWriter(store, self.config.flush_interval)
+        self.camera = CameraRecorder(self.writer, self.config.record_camera, int(self.config.camera_cap_mb * 1e6))
         self._cond = threading.Condition()  # guards every RobotState; notified on each decisive pose
         self.namespaces = TrackedNamespaces(self.config.robots)
         self.namespaces.set_sessions(store.session_namespaces())
@@ -73,7 +78,7 @@ class Runner:
         self._closing: dict[int, Future] = {}  # trials ended here and not yet closed in the store
         self._stopping = threading.Event()
         self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="trial-start")
-        self.bus = RobotBus(session, self, self.namespaces.admits)
+        self.bus = RobotBus(session, self, self.namespaces.admits, camera=camera_key)
         self._watchdog = threading.Thread(target=self._watch_poses, name="pose-watchdog", daemon=True)
         self._watchdog.start()
         self.bus.start()  # last: its callbacks start at once and use all of the above
@@ -183,6 +188,14 @@ class Runner:
             with self._cond:
                 self._robot(ns).reset_t = float(event["t"])
                 self._cond.notify_all()
+
+    def on_camera(self, raw: bytes, t: float) -> None:
+        """A frame of the overhead camera: the live view's newest, and its share for each running trial
+        (handed over outside the lock: the writer drops a frame that comes after its trial's end)."""
+        self.hub.camera(raw, t)
+        with self._cond:
+            running = {r.watch.trial_id: r.watch.t0 for r in self._robots.values() if r.watch is not None}
+        self.camera.offer(running, raw, t)
 
     def _watch_poses(self) -> None:
         """Interrupt trials whose robot has not been seen for ``pose_timeout`` (wall-clock seconds)."""

@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator
 
 from domain.config import FrozenConfig
+from evaluation.camera import DEFAULT_CAP_MB, DEFAULT_RATE
 from evaluation.outcomes import TrialRules
 from evaluation.pose_trust import TrustRules
 from wire import keys
@@ -33,8 +34,16 @@ class RunnerConfig(FrozenConfig):
     auto_continue: bool = True  # with sim: start the session's next planned trial after each valid one
     live_rate: Positive = 15.0  # Hz: most events per robot per client on the live stream
     flush_interval: Positive = 0.1  # s between batched inserts of samples and messages
+    camera: str = ""  # the overhead camera's name: frames on [CAMERA/]camera/image_raw/compressed (evaluation.camera)
+    record_camera: Annotated[float, Field(gt=0, le=60)] | None = DEFAULT_RATE  # frames/s each trial stores; None: off
+    camera_cap_mb: Positive = DEFAULT_CAP_MB  # MB (10^6 bytes) of camera frames one trial may store
 
     @field_validator("robots")
     @classmethod
     def _namespaces(cls, robots: tuple[str, ...]) -> tuple[str, ...]:
         return tuple(keys.check_namespace(ns) for ns in robots)
+
+    @field_validator("camera")
+    @classmethod
+    def _camera(cls, camera: str) -> str:
+        return keys.check_namespace(camera)

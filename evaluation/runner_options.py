@@ -30,6 +30,28 @@ def add_runner_args(parser: argparse.ArgumentParser) -> None:
                         "'' are always followed, any other robot's messages are dropped")
     g.add_argument("--live-rate", type=float, metavar="HZ",
                    help="most live-stream events per robot per client and second (default: 15)")
+    g.add_argument("--camera", metavar="NAME",
+                   help="the overhead camera whose frames the trials record and the live view shows: "
+                        "NAME/camera/image_raw/compressed (default: none, camera/image_raw/compressed, the "
+                        "simulator's and `arena tracker run --source zenoh`'s)")
+    g.add_argument("--record-camera", type=camera_rate, metavar="off|RATE",
+                   help="camera frames per second each trial stores (JPEG as received; default: 10); off: none")
+    g.add_argument("--camera-cap-mb", type=float, metavar="MB",
+                   help="most MB of camera frames one trial stores; a trial reaching it logs a camera_cap_reached "
+                        "event and stores no more (default: 200)")
+
+
+def camera_rate(text: str) -> float:
+    """``--record-camera``: 'off' (0.0, stored as None) or frames per second."""
+    if text.strip().lower() == "off":
+        return 0.0
+    try:
+        rate = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected off or frames per second, got {text!r}") from None
+    if not 0 < rate <= 60:
+        raise argparse.ArgumentTypeError(f"expected off or 0 < RATE <= 60 frames per second, got {text!r}")
+    return rate
 
 
 def runner_config(args: argparse.Namespace):
@@ -41,5 +63,9 @@ def runner_config(args: argparse.Namespace):
     rules = {k: v for k, v in rules.items() if v is not None}
     given = {"jitter": tuple(args.jitter) if args.jitter else None, "seed": args.seed, "live_rate": args.live_rate,
              "rules": TrialRules(**rules) if rules else None,
-             "robots": tuple(args.robots) if args.robots else None}
-    return RunnerConfig(sim=args.sim, pose_source=args.pose, **{k: v for k, v in given.items() if v is not None})
+             "robots": tuple(args.robots) if args.robots else None, "camera": args.camera,
+             "record_camera": args.record_camera, "camera_cap_mb": args.camera_cap_mb}
+    config = {k: v for k, v in given.items() if v is not None}
+    if config.get("record_camera") == 0.0:
+        config["record_camera"] = None  # off
+    return RunnerConfig(sim=args.sim, pose_source=args.pose, **config)

@@ -183,6 +183,15 @@ class Health(BaseModel):
     malformed: dict[str, int] = Field(description="payloads rejected as malformed, per Zenoh key")
 
 
+class CameraFramesOut(BaseModel):
+    """``GET /api/trials/{id}/camera``: what the trial recorded of the overhead camera."""
+
+    topic: str = Field(description="the trial message topic (in the MCAP export under the robot's namespace)")
+    frames: int
+    bytes: int = Field(description="stored size of the frames (CDR, the JPEG inside as received)")
+    times: list[float] = Field(description="capture time of each frame, UNIX seconds, in order")
+
+
 class Sample(NamedTuple):
     """A pose the runner records (``t`` in seconds since the UNIX epoch, the pose's stamp)."""
 

@@ -314,6 +314,28 @@ class Store:
             self._trial(db, trial_id)
             return [SampleOut.model_validate(s) for s in db.scalars(query)]
 
+    def message_times(self, trial_id: int, topic: str) -> tuple[list[float], int]:
+        """The stamps of a trial's messages on ``topic``, in order, and their stored size in bytes."""
+        where = (TrialMessage.trial_id == trial_id, TrialMessage.topic == topic)
+        with self._read() as db:
+            self._trial(db, trial_id)
+            times = db.scalars(sa.select(TrialMessage.t).where(*where).order_by(TrialMessage.t, TrialMessage.id)).all()
+            size = db.scalar(sa.select(sa.func.coalesce(sa.func.sum(sa.func.length(TrialMessage.data)), 0)).where(*where))
+            return list(times), int(size)
+
+    def message_near(self, trial_id: int, topic: str, t: float) -> Message | None:
+        """The trial's message on ``topic`` stamped nearest ``t`` (the earlier of two as near); None if none."""
+        base = sa.select(TrialMessage).where(TrialMessage.trial_id == trial_id, TrialMessage.topic == topic)
+        with self._read() as db:
+            self._trial(db, trial_id)
+            before = db.scalars(base.where(TrialMessage.t <= t).order_by(TrialMessage.t.desc()).limit(1)).first()
+            after = db.scalars(base.where(TrialMessage.t > t).order_by(TrialMessage.t).limit(1)).first()
+            near = [m for m in (before, after) if m is not None]
+            if not near:
+                return None
+            m = min(near, key=lambda m: abs(m.t - t))
+            return Message(m.t, m.topic, m.msgtype, m.data)
+
     def messages(self, trial_id: int) -> list[Message]:
         query = sa.select(TrialMessage).where(TrialMessage.trial_id == trial_id).order_by(TrialMessage.t, TrialMessage.id)
         with self._read() as db:

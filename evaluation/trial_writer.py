@@ -7,6 +7,8 @@ written first, so a trial's samples are complete when it closes (the store refus
 finished trial). A failing insert is logged and counted, never fatal: the runner keeps running trials.
 A raw message over its type's size cap (:mod:`wire.limits`) is refused and counted (``refused``): the
 subscribers already refuse such payloads, this keeps any other path from filling the data folder.
+A record queued after its trial's finish (a camera frame, handed over outside the runner's lock, may race
+the trial's end) is dropped and counted (``late``), never an insert that fails.
 """
 
 from __future__ import annotations
@@ -39,7 +41,15 @@ class _Finish:
     done: Future = field(default_factory=Future)
 
 
+@dataclass
+class _Event:
+    trial_id: int
+    kind: str
+    detail: dict[str, Any]
+
+
 _STOP = object()
+CLOSED_KEPT = 1000  # finished trial ids remembered to drop their late records
 
 
 class TrialWriter:
@@ -53,7 +63,8 @@ class TrialWriter:
         self._pending = 0
         self._refused_lock = threading.Lock()  # message() runs on any Zenoh thread
         self._refused_topics: set[str] = set()
-        self.stored_samples = self.stored_messages = self.failed = self.refused = 0
+        self._closed: dict[int, None] = {}  # the last CLOSED_KEPT finished trial ids, oldest first
+        self.stored_samples = self.stored_messages = self.failed = self.refused = self.late = 0
         self._thread = threading.Thread(target=self._run, name="trial-writer", daemon=True)
         self._thread.start()
 
@@ -75,6 +86,10 @@ class TrialWriter:
                             "this topic are counted silently)", len(message.data), message.topic, trial_id, cap)
             return
         self._queue.put((trial_id, message))
+
+    def event(self, trial_id: int, kind: str, detail: dict[str, Any]) -> None:
+        """Log an event on the trial after what was queued for it (actor ``runner``)."""
+        self._queue.put(_Event(trial_id, kind, detail))
 
     def finish(self, trial_id: int, outcome: Outcome, *, actor: str, metrics: dict[str, Any],
                detail: dict[str, Any] | None = None,
@@ -104,10 +119,19 @@ class TrialWriter:
             if isinstance(item, _Finish):
                 self._flush()
                 self._close_trial(item)
+                self._closed[item.trial_id] = None
+                if len(self._closed) > CLOSED_KEPT:
+                    del self._closed[next(iter(self._closed))]
+            elif isinstance(item, _Event):
+                self._flush()
+                self._log_event(item)
             elif item is not None:
                 trial_id, record = item
-                (self._samples if isinstance(record, Sample) else self._messages)[trial_id].append(record)
-                self._pending += 1
+                if trial_id in self._closed:
+                    self.late += 1
+                else:
+                    (self._samples if isinstance(record, Sample) else self._messages)[trial_id].append(record)
+                    self._pending += 1
             if self._pending >= self.max_pending or time.monotonic() >= deadline:
                 self._flush()
                 deadline = time.monotonic() + self.flush_interval
@@ -137,6 +161,12 @@ class TrialWriter:
             self.failed += len(rows)
             log.exception("could not store %d %s of trial %d", len(rows), what, trial_id)
             return 0
+
+    def _log_event(self, item: _Event) -> None:
+        try:
+            self.store.add_event(item.kind, "runner", trial_id=item.trial_id, detail=item.detail)
+        except Exception:  # as with samples: logged, never fatal
+            log.exception("could not log event %s of trial %d", item.kind, item.trial_id)
 
     def _close_trial(self, item: _Finish) -> None:
         if not item.done.set_running_or_notify_cancel():

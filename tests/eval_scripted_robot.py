@@ -3,7 +3,9 @@ and odom) and scans on a clock that runs ``speed`` times faster than the wall cl
 it is sent (publishing a cmd_vel per step, as an agent does), obeys {"command": "stop"}, answers the sim
 reset queryable (with a reset event, as the virtual robot does) and holds an agent liveliness token.
 ``behaviour`` picks how the trial goes wrong.
-Its cmd_vel says what it does: forward (0.15 m/s) while it drives or pushes, zero while it stands."""
+Its cmd_vel says what it does: forward (0.15 m/s) while it drives or pushes, zero while it stands.
+With ``camera`` it also plays the overhead camera: a small JPEG frame on ``camera/image_raw/compressed`` every step,
+stamped on its clock (``frames``: stamp -> payload sent)."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import math
 import threading
 import time
 
+import cv2
 import numpy as np
 
 from domain.robot import FOOTPRINT_RADIUS
@@ -23,6 +26,7 @@ from wire.subscriber import decode_json, subscribe
 
 RATE_HZ = 50.0  # wall-clock steps per second
 LDS01_DRIVER = lidar.LidarModel(noise_sigma=0.0, driver="lds01")  # 0.0 for no return and under 0.12 m
+CAMERA_JPEGS = [cv2.imencode(".jpg", np.full((120, 160, 3), 20 * k, np.uint8))[1].tobytes() for k in range(10)]
 
 
 class ScriptedRobot:
@@ -35,7 +39,7 @@ class ScriptedRobot:
 
     def __init__(self, ns: str, behaviour: str = "drive", *, speed: float = 5.0, velocity: float = 0.5,
                  start: tuple[float, float, float] = (0.0, 0.0, 0.0), after: int = 5,
-                 real_world: World | None = None) -> None:
+                 real_world: World | None = None, camera: bool = False) -> None:
         self.ns, self.behaviour, self.speed, self.velocity, self.after = ns, behaviour, speed, velocity, after
         if behaviour == "wall" and real_world is None:
             raise ValueError("the wall robot needs the real_world it drives in")
@@ -49,6 +53,8 @@ class ScriptedRobot:
         self.stops = 0  # stop commands received
         self.resets: list[dict] = []
         self.published: dict[str, list[float]] = {"tracker": [], "odom": []}  # stamps
+        self.camera = camera
+        self.frames: dict[float, bytes] = {}  # camera frames sent: stamp -> CompressedImage CDR
         self._lock = threading.Lock()
         self._quit = threading.Event()
         s = self.session = open_session()
@@ -111,12 +117,20 @@ class ScriptedRobot:
                                                                    range_min=0.05)))
             else:
                 out.append((keys.scan(self.ns), codecs.encode_scan(np.full(360, 1.0, dtype=np.float32), self.t)))
+            if self.camera:
+                out.append((keys.camera_image(), self._frame()))
             if self.behaviour == "lose" and late:
                 out.append((keys.tracker_status(self.ns), json.dumps({"state": "lost"}).encode()))
             if self.behaviour == "vanish" and late and self._token is not None:
                 self._token.undeclare()
                 self._token = None
         return out
+
+    def _frame(self) -> bytes:
+        """One of 10 small JPEGs as a CompressedImage stamped now (stamps tell the frames apart)."""
+        payload = codecs.encode_compressed_image(CAMERA_JPEGS[len(self.frames) % len(CAMERA_JPEGS)], self.t)
+        self.frames[codecs.header_stamp(payload)] = payload
+        return payload
 
     def _push(self, dt: float) -> None:
         """The wall robot: one step straight ahead, ending where its footprint touches an obstacle if it

@@ -3,7 +3,10 @@
 Per frame and whitelisted robot: ``geometry_msgs/PoseStamped`` (stamp = the frame's capture time) on
 ``[NS/]tracked_pose`` unless the robot is lost, and a JSON status on ``arena/NS/tracker/status`` whenever
 its state changes and at least every ``status_period`` seconds. A lost robot publishes its lost status and
-no pose. The poses come from the same :class:`~tracker.pipeline.TrackerPipeline` as offline replay.
+no pose. The status carries the marker's outline in the frame (``corners``: 4 pixels, ArUco order, of the
+marker at the filtered pose; corner 0 -> 1 is the heading; null when lost), so a viewer can draw the
+detection over the camera image without running anything of the tracker. The poses come from the same
+:class:`~tracker.pipeline.TrackerPipeline` as offline replay.
 """
 
 from __future__ import annotations
@@ -74,11 +77,18 @@ class TrackerNode:
             **{k: finite(round(float(getattr(pose, k)), 5)) for k in ("x", "y", "yaw")}, "stamp": pose.t,
             "marker_id": pose.marker_id, "fps": pipe["fps"], "latency_ms": round(float(lat[-1]), 3),
             "latency_p95_ms": round(float(np.percentile(lat, 95)), 3), "frames": pipe["frames"],
-            "found_by": pipe["found_by"], "faults": pipe["faults"],
+            "found_by": pipe["found_by"], "faults": pipe["faults"], "corners": self._corners(pose),
         }
         if self.source is not None:
             out["source"] = self.source.status().to_dict()
         return out
+
+    def _corners(self, pose: RobotPose) -> list[list[float]] | None:
+        """The marker's corners in the raw frame (pixels, 0.1 px) at the robot's filtered pose."""
+        if not pose.valid:
+            return None
+        px = self.pipeline.measurer.marker_corners(pose.x, pose.y, pose.yaw)
+        return [[round(float(u), 1), round(float(v), 1)] for u, v in px] if np.all(np.isfinite(px)) else None
 
 
 def add_run_command(subparsers) -> argparse.ArgumentParser:

@@ -9,6 +9,7 @@ which is refused before any decoding.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
 from functools import cache
 
@@ -67,6 +68,19 @@ def stamp(t: float):
 
 def seconds(ts) -> float:
     return ts.sec + ts.nanosec * 1e-9
+
+
+def header_stamp(payload: bytes | bytearray | memoryview) -> float:
+    """The header stamp of a stamped message (one whose first field is a ``std_msgs/Header``: CompressedImage,
+    LaserScan, PoseStamped, ...) from its first 12 bytes, without decoding the rest: all that thinning a
+    camera stream needs of each frame."""
+    head = bytes(payload[:12])
+    if len(head) < 12 or head[0] != 0 or head[1] not in (0, 1):
+        raise DecodeError("missing or bad CDR encapsulation header, or too short for a header stamp")
+    sec, nanosec = struct.unpack("<iI" if head[1] == 1 else ">iI", head[4:12])
+    if nanosec > 999_999_999:
+        raise DecodeError(f"header stamp with {nanosec} nanoseconds")
+    return sec + nanosec * 1e-9
 
 
 def header(t: float, frame_id: str):

@@ -72,6 +72,10 @@ class TrajectoryQuery(QueryModel):
     source: Annotated[str | None, Field(min_length=1, max_length=32, description="only samples of this source")] = None
 
 
+class FrameQuery(QueryModel):
+    t: Annotated[float, Field(allow_inf_nan=False, description="a time (UNIX seconds): the frame captured nearest it")]
+
+
 class ResultFilter(QueryModel):
     """Which trials statistics and exports cover."""
 

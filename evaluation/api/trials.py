@@ -1,5 +1,5 @@
-"""Trials: query and read; trajectory (JSON and CSV) and event log; abort a running trial; override an outcome;
-per-trial exports (JSON, MCAP)."""
+"""Trials: query and read; trajectory (JSON and CSV), event log and camera frames; abort a running trial;
+override an outcome; per-trial exports (JSON, MCAP)."""
 
 from __future__ import annotations
 
@@ -10,12 +10,16 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Query, Response, status
 
 from evaluation.api.deps import READ, READ_NO_QUERY, WRITE, RunnerDep, StoreDep, TrialId, errors
-from evaluation.api.query import TrajectoryQuery, TrialQuery
+from evaluation.api.live import IMAGE, ImageResponse
+from evaluation.api.query import FrameQuery, TrajectoryQuery, TrialQuery
 from evaluation.api.results import CSVResponse
+from evaluation.camera import TOPIC as CAMERA_TOPIC
+from evaluation.camera import image_of
 from evaluation.exports import TrialExport
 from evaluation.mcap_export import write_trial_mcap
-from evaluation.schemas import AbortRequest, EventOut, OutcomeOverride, SampleOut, TrialOut
+from evaluation.schemas import AbortRequest, CameraFramesOut, EventOut, OutcomeOverride, SampleOut, TrialOut
 from evaluation.store import now
+from wire.codecs import DecodeError
 
 router = APIRouter(prefix="/trials", tags=["trials"])
 TRAJECTORY_COLUMNS = ["trial_id", "t", "x", "y", "yaw", "source"]
@@ -58,6 +62,28 @@ def trajectory_csv(trial_id: TrialId, store: StoreDep) -> CSVResponse:
 def trial_events(trial_id: TrialId, store: StoreDep) -> list[EventOut]:
     store.get_trial(trial_id)
     return store.events(trial_id=trial_id)
+
+
+@router.get("/{trial_id}/camera", dependencies=READ_NO_QUERY, responses=errors(401, 404, 422))
+def camera_frames(trial_id: TrialId, store: StoreDep) -> CameraFramesOut:
+    """The capture times of the camera frames the trial recorded (none: recording was off, or no camera)."""
+    times, size = store.message_times(trial_id, CAMERA_TOPIC)
+    return CameraFramesOut(topic=CAMERA_TOPIC, frames=len(times), bytes=size, times=times)
+
+
+@router.get("/{trial_id}/camera/frame", dependencies=READ, response_class=ImageResponse,
+            responses={**IMAGE, **errors(401, 404, 422)})
+def camera_frame(trial_id: TrialId, store: StoreDep, query: Annotated[FrameQuery, Query()]) -> Response:
+    """The recorded camera frame captured nearest ``t`` (one frame, at most the CompressedImage cap of 8 MiB)."""
+    message = store.message_near(trial_id, CAMERA_TOPIC, query.t)
+    if message is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"trial {trial_id} recorded no camera frames")
+    try:
+        data, media, t = image_of(message.data)
+    except DecodeError as exc:  # the recorder stores only frames that decode; a database edited by hand may not
+        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"trial {trial_id}'s frame at {message.t} is no image: "
+                                                             f"{exc}") from None
+    return Response(data, media_type=media, headers={"X-Capture-Time": repr(t)})
 
 
 @router.post("/{trial_id}/abort", status_code=status.HTTP_202_ACCEPTED, dependencies=WRITE,
