@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from arena.cli import main
+from domain.markers import aruco_dictionary
 from sim import camera_scenes
 from tracker.config import parse_whitelist
 from tracker.node import TrackerNode
@@ -136,6 +137,12 @@ def test_live_node_publishes_exactly_the_replayed_poses(recording, tmp_path, zen
     assert tracked["state"] == "tracking" and tracked["valid"] and tracked["confidence"] > 0.5
     assert {"fps", "latency_ms", "faults"} <= tracked.keys() and tracked["fps"] == pytest.approx(FPS, rel=0.01)
     assert np.isfinite(tracked["latency_ms"]) and tracked["latency_ms"] > 0
+    # the marker's outline for viewers: where the marker is in the last frame (found here by OpenCV alone)
+    last = cv2.imread(str(recording / "frames" / f"frame{FRAMES - 1}.jpg"))
+    corners, ids, _ = cv2.aruco.ArucoDetector(aruco_dictionary(config.dictionary)).detectMarkers(last)
+    [marker] = [c.reshape(4, 2) for c, i in zip(corners, ids.ravel()) if i == 0]
+    assert np.abs(np.array(tracked["corners"]) - marker).max() < 2.0
+    assert all(s["corners"] is None for s in lost)
 
 
 def test_bad_scene_input_is_refused_with_the_reason(recording, tmp_path, capsys):

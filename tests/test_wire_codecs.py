@@ -108,6 +108,17 @@ def test_malformed_payloads_raise_decode_error(decode, payload):
         decode(payload)
 
 
+def test_header_stamp_reads_the_stamp_alone_of_any_stamped_message():
+    t = 1797548919.2851155
+    for payload in (codecs.encode_compressed_image(b"\xff\xd8\xff", t), codecs.encode_pose_stamped(1, 2, 0, t),
+                    codecs.encode_scan(np.ones(360, np.float32), t)):
+        assert codecs.header_stamp(payload) == pytest.approx(t, abs=1e-9)
+        assert codecs.header_stamp(payload) == codecs.seconds(codecs.stamp(t))
+    for bad in (b"", b"\x00\x01\x00\x00\x01", b"\xff" * 64, b"\x00\x01\x00\x00" + b"\x00" * 4 + b"\xff" * 4):
+        with pytest.raises(DecodeError):
+            codecs.header_stamp(bad)
+
+
 def test_wrong_type_is_rejected():
     with pytest.raises(DecodeError):
         codecs.decode_scan(codecs.encode_twist(0.1, 0.2))

@@ -122,6 +122,14 @@ def start_robot(*extra: str) -> Process:
     return robot
 
 
+def start_tracker(camera_info: Path) -> Process:
+    """`arena tracker run` on the simulator's camera over Zenoh, following marker 0 as robot NS."""
+    tracker = Process([PYTHON, "-m", "arena.cli", "tracker", "run", "--source", "zenoh", "--world", "stage1",
+                       "--camera", str(camera_info), "--robot", f"0={NS}"])
+    tracker.wait_for_line("ready")
+    return tracker
+
+
 def start_agent() -> Process:
     agent = Process([PYTHON, str(REPO / "tests" / "procs" / "web_agent.py"), NS])
     agent.wait_for_line("ready")
@@ -144,6 +152,10 @@ def stack():
 
         def agent(self) -> Process:
             started.append(start_agent())
+            return started[-1]
+
+        def tracker(self, camera_info: Path) -> Process:
+            started.append(start_tracker(camera_info))
             return started[-1]
 
     yield Stack()

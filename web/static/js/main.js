@@ -2,6 +2,7 @@
 // panel with the session form, and the results.
 
 import { credentials, get, worldGeometry } from "./api.js";
+import { CameraView } from "./camera.js";
 import { $, el, replaceChildren, say } from "./dom.js";
 import { LiveArena } from "./live.js";
 import { ResultsView } from "./results.js";
@@ -33,6 +34,7 @@ function setupCredentials(onToken) {
 class Dashboard {
   constructor() {
     this.arena = new LiveArena($("#arena-canvas"), $("#robot-list"));
+    this.camera = new CameraView($("#camera"), $("#camera-canvas"), $("#camera-status"));
     this.worldSelect = $("#live-world");
     this.pinnedWorld = null; // a world the operator picked by hand
     this.worldSelect.addEventListener("change", () => {
@@ -52,7 +54,7 @@ class Dashboard {
     await this.load();
     setInterval(() => this.trials.syncSessions().then((s) => this.results.setSessions(s))
       .catch(() => {}), SYNC_MS); // an outage shows in the connection line; the next tick retries
-    this.stream = openStream("/api/live/stream?scan=true", {
+    this.stream = openStream("/api/live/stream?scan=true&camera=true", {
       onEvent: (type, data) => this.onLive(type, data),
       onState: (state, why) => {
         const node = $("#connection");
@@ -131,6 +133,9 @@ class Dashboard {
       this.arena.scan(ns, data);
     } else if (type === "tracker") {
       this.arena.lost(ns, data.status?.state === "lost" ? "the tracker lost it" : null);
+      this.camera.tracker(ns, data.status || {});
+    } else if (type === "camera") {
+      this.camera.status(data);
     } else if (type === "agent") {
       this.arena.agent(ns, data);
     }

@@ -5,6 +5,7 @@
 import { credentials, get, post } from "./api.js";
 import { askOverride, confirmAction } from "./dialogs.js";
 import { $, duration, el, localTime, num, outcomeBadge, replaceChildren, say, sessionLabel } from "./dom.js";
+import { TrialReplay } from "./replay.js";
 
 const POLL_MS = 2000;
 
@@ -19,6 +20,7 @@ export class TrialPanel {
     this.liveTrial = null; // the latest live status of the running trial: {trial_id, elapsed, goal_distance, ...}
     this.select = $("#session-select");
     this.message = $("#trial-message");
+    this.replay = new TrialReplay();
     this.select.addEventListener("change", () => this.choose(Number(this.select.value) || null));
     $("#start-trial").addEventListener("click", () => this.start());
     $("#abort-trial").addEventListener("click", () => this.abort());
@@ -140,8 +142,9 @@ export class TrialPanel {
       el("td", {}, outcomeBadge(t), t.override_reason
         ? el("span", { class: "note", text: ` (was ${t.auto_outcome}: ${t.override_reason})` }) : null),
       el("td", { text: duration(t.episode_time), title: `started ${localTime(t.started_at)}` }),
-      el("td", {}, t.state === "finished" ? el("button", { type: "button", class: "small", text: "Override…",
-        onclick: () => this.override(t) }) : null))));
+      el("td", {}, t.state === "finished" ? [el("button", { type: "button", class: "small", text: "Override…",
+        onclick: () => this.override(t) }), " ", el("button", { type: "button", class: "small secondary", text: "Replay",
+        onclick: () => this.replay.open(t) })] : null))));
   }
 
   async act(what, fn) {
