@@ -65,7 +65,8 @@ export class TrialReplay {
       this.t0 = this.samples.length ? this.samples[0].t : Date.parse(trial.started_at) / 1000;
       const end = Math.max(this.samples.at(-1)?.t ?? this.t0, this.times.at(-1) ?? this.t0);
       this.duration = Math.max(0, end - this.t0);
-      Object.assign(this.slider, { min: 0, max: this.duration.toFixed(2), step: STEP_S, value: 0 });
+      const top = Math.ceil(this.duration / STEP_S) * STEP_S; // the slider's last step reaches the very end
+      Object.assign(this.slider, { min: 0, max: top.toFixed(2), step: STEP_S, value: 0 });
       this.section.dataset.frames = String(this.times.length);
       this.view.setWorld(world);
       say(this.message, this.times.length ? `${this.times.length} camera frames, ${num(camera.bytes / 1e6, 1)} MB`
@@ -89,9 +90,9 @@ export class TrialReplay {
     const started = performance.now() - Number(this.slider.value) * 1000;
     this.playButton.textContent = "Pause";
     const tick = () => {
-      const s = (performance.now() - started) / 1000;
-      this.slider.value = Math.min(s, this.duration);
-      this.seek(Number(this.slider.value));
+      const s = Math.min((performance.now() - started) / 1000, this.duration);
+      this.slider.value = s;
+      this.seek(s);
       if (s >= this.duration) this.pause();
       else this.playing = requestAnimationFrame(tick);
     };
