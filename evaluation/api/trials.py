@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import csv
 import io
+import tempfile
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Query, Response, status
+from fastapi.responses import StreamingResponse
+from starlette.background import BackgroundTask
 
 from evaluation.api.deps import READ, READ_NO_QUERY, WRITE, RunnerDep, StoreDep, TrialId, errors
 from evaluation.api.live import IMAGE, ImageResponse
@@ -114,10 +117,19 @@ def export_trial_json(trial_id: TrialId, store: StoreDep) -> TrialExport:
 
 @router.get("/{trial_id}/export.mcap", response_class=MCAPResponse, dependencies=READ_NO_QUERY,
             responses={200: {"description": "MCAP file (ROS 2 messages, opens in Foxglove)"}, **errors(401, 404, 422)})
-def export_trial_mcap(trial_id: TrialId, store: StoreDep) -> MCAPResponse:
-    """Pose, scan, cmd_vel and goal of the trial as ROS 2 messages in an MCAP file."""
+def export_trial_mcap(trial_id: TrialId, store: StoreDep) -> StreamingResponse:
+    """Pose, scan, cmd_vel, goal and camera frames of the trial as ROS 2 messages in an MCAP file."""
     trial = store.get_trial(trial_id)
-    out = io.BytesIO()
-    write_trial_mcap(out, store.get_session(trial.session_id), trial, store.trajectory(trial_id),
-                     store.messages(trial_id))
-    return MCAPResponse(out.getvalue(), headers={"Content-Disposition": f'attachment; filename="trial-{trial_id}.mcap"'})
+    out = tempfile.TemporaryFile()  # a trial with video runs to tens of MB: written to disk, streamed from there
+    try:
+        write_trial_mcap(out, store.get_session(trial.session_id), trial, store.trajectory(trial_id),
+                         store.messages(trial_id))
+    except BaseException:
+        out.close()
+        raise
+    size = out.tell()
+    out.seek(0)
+    return StreamingResponse(iter(lambda: out.read(1 << 20), b""), media_type=MCAPResponse.media_type,
+                             background=BackgroundTask(out.close),
+                             headers={"Content-Disposition": f'attachment; filename="trial-{trial_id}.mcap"',
+                                      "Content-Length": str(size)})
