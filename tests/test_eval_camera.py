@@ -4,6 +4,7 @@ Real Zenoh on loopback, a scripted robot playing the camera too, a real SQLite s
 
 from __future__ import annotations
 
+import argparse
 import io
 from datetime import UTC, datetime
 
@@ -17,6 +18,7 @@ from test_eval_runner import finished, new_session, reason_of, start
 
 from evaluation.app import app_factory
 from evaluation.camera import CAP_EVENT, TOPIC, CameraRecorder, image_of
+from evaluation.runner_options import add_runner_args, runner_config
 from evaluation.schemas import Message, Plan, Point, Pose, SessionCreate, Slot
 from evaluation.settings import Settings
 from evaluation.trial_writer import TrialWriter
@@ -159,3 +161,19 @@ def test_image_of_refuses_what_is_no_jpeg_or_png():
         image_of(codecs.encode_compressed_image(b"GIF89a....", 1.0, fmt="gif"))
     with pytest.raises(DecodeError):
         image_of(ok[:-40])
+
+
+def test_serve_options_name_the_camera_and_the_rate_or_refuse_with_the_reason(capsys):
+    parser = argparse.ArgumentParser()
+    add_runner_args(parser)
+    config = runner_config(parser.parse_args([]))
+    assert (config.camera, config.record_camera, config.camera_cap_mb) == ("", 10.0, 200.0)
+    config = runner_config(parser.parse_args(["--camera", "arena_a", "--record-camera", "off", "--camera-cap-mb", "50"]))
+    assert (config.camera, config.record_camera, config.camera_cap_mb) == ("arena_a", None, 50.0)
+    assert runner_config(parser.parse_args(["--record-camera", "2.5"])).record_camera == 2.5
+    for bad in ("0", "61", "fast", "nan"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["--record-camera", bad])
+        assert "expected off or" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="invalid robot namespace"):
+        runner_config(parser.parse_args(["--camera", "two words"]))
