@@ -69,6 +69,8 @@ def test_a_trial_records_the_camera_thinned_as_received_and_exports_it_to_mcap(s
 
     assert listing["frames"] == len(frames) and listing["times"] == stamps and listing["topic"] == TOPIC
     assert listing["bytes"] == sum(len(m.data) for m in frames)
+    # the bound README states for a trial's MCAP: its frames + 5 % + 1 MB a minute for everything else
+    assert len(mcap) <= 1.05 * listing["bytes"] + 1e6 * trial.episode_time / 60
     assert frame.status_code == 200 and frame.headers["content-type"] == "image/jpeg"
     assert frame.content == image_of(robot.frames[middle])[0], "the frame nearest the time asked"
     assert float(frame.headers["x-capture-time"]) == pytest.approx(middle)
