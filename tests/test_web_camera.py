@@ -93,12 +93,13 @@ def test_a_stored_trial_plays_back_its_frames_and_path_at_the_scrubbers_time(zen
     middle = (times[len(times) // 2] - t0) + 0.03
     page.eval_on_selector("#replay-time", "(e, v) => { e.value = v; e.dispatchEvent(new Event('input')); }",
                           f"{middle:.2f}")
-    want = int(np.argmin(np.abs(np.array(times) - (t0 + float(f"{middle:.2f}")))))
+    at = t0 + float(page.eval_on_selector("#replay-time", "e => e.value"))  # the slider snaps to its 0.05 s steps
+    want = int(np.argmin(np.abs(np.array(times) - at)))
     image = page.locator("#replay-frame")
     expect(image).to_have_attribute("data-index", str(want))
     wait_until(lambda: page.eval_on_selector("#replay-frame", "e => e.complete && e.naturalWidth") == 1280, 10,
                "the frame to load")
-    upto = sum(s["t"] <= t0 + float(f"{middle:.2f}") for s in samples)
+    upto = sum(s["t"] <= at for s in samples)
     expect(page.locator("#replay-map")).to_have_attribute("data-points", str(upto))
     assert 0 < upto < len(samples), "the path only up to the scrubber's time"
     expect(page.locator("#replay-frame-info")).to_contain_text(f"frame {want + 1} of {len(times)}")
