@@ -15,6 +15,7 @@ from pathlib import Path
 
 from arena.pipeline import Pipeline
 from arena.processes import arena_argv
+from evaluation.runner_options import camera_rate
 from wire.options import add_zenoh_args, zenoh_argv, zenoh_options
 
 
@@ -50,6 +51,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "robot does with `arena serve --return-to-start` (arena serve --sim --no-teleport)")
     p.add_argument("--foxglove", nargs="?", type=int, const=8765, metavar="PORT",
                    help="also serve the live data to Foxglove (`arena foxglove`) on ws://127.0.0.1:PORT (default 8765)")
+    p.add_argument("--record-camera", type=camera_rate, metavar="off|RATE",
+                   help="camera frames per second each trial stores (passed to `arena serve`; default: 10); off: none")
     add_pipeline_args(p)
     p.set_defaults(func=run_demo)
 
@@ -105,7 +108,9 @@ def run_demo(args: argparse.Namespace) -> int:
                   flush=True)
         held = ", ".join(model) if refs else model
         print(f"==> starting the evaluation service, virtual robot + camera ({args.world}), tracker, agent ({held})", flush=True)
-        pipe.start_service(extra=[*service_only, *(["--no-teleport"] if args.no_teleport else [])])
+        record = [] if args.record_camera is None else ["--record-camera", f"{args.record_camera:g}" if args.record_camera
+                                                        else "off"]
+        pipe.start_service(extra=[*service_only, *record, *(["--no-teleport"] if args.no_teleport else [])])
         pipe.start_scene(args.world, ideal=args.ideal)
         pipe.start_agent(model)
         url = f"http://127.0.0.1:{args.port}/"

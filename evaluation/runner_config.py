@@ -9,6 +9,7 @@ from pydantic import Field, field_validator
 
 from domain.config import FrozenConfig
 from evaluation.battery import BatteryRules
+from evaluation.camera import DEFAULT_CAP_MB, DEFAULT_RATE
 from evaluation.outcomes import TrialRules
 from evaluation.pose_trust import TrustRules
 from wire import keys
@@ -46,6 +47,9 @@ class RunnerConfig(FrozenConfig):
     flush_interval: Positive = 0.1  # s between batched inserts of samples and messages
     battery: BatteryRules = BatteryRules()  # warn / pause voltages (evaluation.battery)
     estop_hold: Positive = 2.0  # s the service itself publishes zero Twists on a stopped robot's cmd_vel
+    camera: str = ""  # the overhead camera's name: frames on [CAMERA/]camera/image_raw/compressed (evaluation.camera)
+    record_camera: Annotated[float, Field(gt=0, le=60)] | None = DEFAULT_RATE  # frames/s each trial stores; None: off
+    camera_cap_mb: Positive = DEFAULT_CAP_MB  # MB (10^6 bytes) of camera frames one trial may store
 
     @property
     def teleports(self) -> bool:
@@ -61,3 +65,8 @@ class RunnerConfig(FrozenConfig):
     @classmethod
     def _namespaces(cls, robots: tuple[str, ...]) -> tuple[str, ...]:
         return tuple(keys.check_namespace(ns) for ns in robots)
+
+    @field_validator("camera")
+    @classmethod
+    def _camera(cls, camera: str) -> str:
+        return keys.check_namespace(camera)

@@ -65,6 +65,28 @@ def add_runner_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--estop-hold", type=float, metavar="S",
                    help="after an emergency stop, publish zero velocity on the robot's cmd_vel for this long "
                         "(default: 2 s), in case its agent hangs")
+    g.add_argument("--camera", metavar="NAME",
+                   help="the overhead camera whose frames the trials record and the live view shows: "
+                        "NAME/camera/image_raw/compressed (default: none, camera/image_raw/compressed, the "
+                        "simulator's and `arena tracker run --source zenoh`'s)")
+    g.add_argument("--record-camera", type=camera_rate, metavar="off|RATE",
+                   help="camera frames per second each trial stores (JPEG as received; default: 10); off: none")
+    g.add_argument("--camera-cap-mb", type=float, metavar="MB",
+                   help="most MB of camera frames one trial stores; a trial reaching it logs a camera_cap_reached "
+                        "event and stores no more (default: 200)")
+
+
+def camera_rate(text: str) -> float:
+    """``--record-camera``: 'off' (0.0, stored as None) or frames per second."""
+    if text.strip().lower() == "off":
+        return 0.0
+    try:
+        rate = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected off or frames per second, got {text!r}") from None
+    if not 0 < rate <= 60:
+        raise argparse.ArgumentTypeError(f"expected off or 0 < RATE <= 60 frames per second, got {text!r}")
+    return rate
 
 
 def runner_config(args: argparse.Namespace):
@@ -82,12 +104,16 @@ def runner_config(args: argparse.Namespace):
              "start_position_tolerance": args.start_pose_tolerance[0] if args.start_pose_tolerance else None,
              "start_heading_tolerance": math.radians(args.start_pose_tolerance[1]) if args.start_pose_tolerance else None,
              "rules": TrialRules(**rules) if rules else None,
-             "robots": tuple(args.robots) if args.robots else None, "estop_hold": args.estop_hold}
+             "robots": tuple(args.robots) if args.robots else None, "estop_hold": args.estop_hold,
+             "camera": args.camera, "record_camera": args.record_camera, "camera_cap_mb": args.camera_cap_mb}
     battery = {"warn_voltage": args.battery_warn, "pause_voltage": args.battery_pause}
     battery = {k: v for k, v in battery.items() if v is not None}
     if battery:
         given["battery"] = BatteryRules(**battery)
     if not args.teleport and not args.sim:
         raise ValueError("--no-teleport needs --sim (a real robot is never teleported; see --return-to-start)")
+    config = {k: v for k, v in given.items() if v is not None}
+    if config.get("record_camera") == 0.0:
+        config["record_camera"] = None  # off
     return RunnerConfig(sim=args.sim, pose_source=args.pose, teleport=args.teleport,
-                        return_to_start=args.return_to_start, **{k: v for k, v in given.items() if v is not None})
+                        return_to_start=args.return_to_start, **config)

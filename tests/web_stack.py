@@ -122,6 +122,14 @@ def start_robot(*extra: str) -> Process:
     return robot
 
 
+def start_tracker(camera_info: Path) -> Process:
+    """`arena tracker run` on the simulator's camera over Zenoh, following marker 0 as robot NS."""
+    tracker = Process([PYTHON, "-m", "arena.cli", "tracker", "run", "--source", "zenoh", "--world", "stage1",
+                       "--camera", str(camera_info), "--robot", f"0={NS}"])
+    tracker.wait_for_line("ready")
+    return tracker
+
+
 def start_agent(*models: str) -> Process:
     """The scripted agent; holding ``models``, it answers model selections for them."""
     agent = Process([PYTHON, str(REPO / "tests" / "procs" / "web_agent.py"), NS, *models])
@@ -145,6 +153,10 @@ def stack():
 
         def agent(self, *models: str) -> Process:
             started.append(start_agent(*models))
+            return started[-1]
+
+        def tracker(self, camera_info: Path) -> Process:
+            started.append(start_tracker(camera_info))
             return started[-1]
 
     yield Stack()
