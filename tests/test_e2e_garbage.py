@@ -249,6 +249,7 @@ def test_oversized_scans_and_deep_statuses_during_a_trial_are_refused_not_stored
     done = wait_until(lambda: finished_trials(pipe, session["id"]), 120, "the trial to finish", period=0.2,
                       check=pipe.check_alive)
     assert [t["outcome"] for t in done] and all(t["outcome"] in VALID for t in done)
-    grown = _folder_bytes(pipe.data_dir) - size_before
-    assert grown < 5e6, f"the data folder grew by {grown / 1e6:.1f} MB"
+    camera = sum(pipe.api.get(f"/api/trials/{t['id']}/camera")["bytes"] for t in done)  # frames recorded by design
+    grown = _folder_bytes(pipe.data_dir) - size_before - camera
+    assert grown < 5e6, f"the data folder grew by {grown / 1e6:.1f} MB besides {camera / 1e6:.1f} MB of camera frames"
     assert not any("Traceback" in line for line in pipe.live["serve"].lines)
