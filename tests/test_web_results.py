@@ -116,7 +116,7 @@ def test_results_show_table1_charts_and_trajectories_and_user_text_stays_text(tm
     expect(page.locator("#session-info")).to_contain_text("<b>op</b>")
     expect(page.locator("#results-trials tbody")).to_contain_text(f"DDQN {MARKUP}")
     assert page.locator("#session-select option", has_text=MARKUP).count() == 2
-    assert page.evaluate("document.querySelectorAll('main img, main b, main script').length") == 0
+    assert page.evaluate("document.querySelectorAll('main img:not(#replay-frame), main b, main script').length") == 0
     assert page.evaluate("window.injected") is None
     screenshot(page, "#results", "results")
 
