@@ -33,7 +33,7 @@ import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.eval_load import start_trials  # noqa: E402
+from bench.eval_load import start_service, start_trials  # noqa: E402
 from bench.report import table, write_section  # noqa: E402
 from wire import codecs, keys  # noqa: E402
 from wire.session import open_session  # noqa: E402
@@ -100,30 +100,9 @@ class Robot:
         self.session.close()
 
 
-def start_service(data_dir: Path, record: str | None) -> tuple[psutil.Popen, str]:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    extra = [] if record is None else ["--record-camera", record]
-    proc = psutil.Popen([sys.executable, "-m", "arena.cli", "serve", "--port", str(port), "--data-dir", str(data_dir),
-                         "--trial-timeout", "1000", *extra], stdout=open(os.devnull, "w"))
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None:
-        try:
-            if httpx.get(f"{url}/api/health", timeout=1).status_code == 200:
-                return proc, url
-        except httpx.HTTPError:
-            time.sleep(0.2)
-    proc.kill()
-    raise SystemExit(f"arena serve did not come up on {url}")
-
-
 def one_run(record: str | None, frames: list[bytes] | None, seconds: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        server, url = start_service(Path(tmp), record)
+        server, url = start_service(Path(tmp), 1000, [] if record is None else ["--record-camera", record], psutil.Popen)
         robot = Robot(frames)
         try:
             token = (Path(tmp) / "token").read_text().strip()

@@ -132,12 +132,14 @@ class CpuMeter:
         return 100 * (self._used() - self.cpu) / (time.monotonic() - self.wall)
 
 
-def start_service(data_dir: Path, timeout_s: float) -> tuple[subprocess.Popen, str]:
+def start_service(data_dir: Path, timeout_s: float, extra: list[str] = (), popen=subprocess.Popen):
+    """`arena serve` on a free port (``popen``: e.g. ``psutil.Popen`` to read its CPU time); (process, URL)
+    once it answers."""
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    proc = subprocess.Popen([sys.executable, "-m", "arena.cli", "serve", "--port", str(port), "--data-dir",
-                             str(data_dir), "--trial-timeout", str(timeout_s)], stdout=subprocess.DEVNULL)
+    proc = popen([sys.executable, "-m", "arena.cli", "serve", "--port", str(port), "--data-dir",
+                  str(data_dir), "--trial-timeout", str(timeout_s), *extra], stdout=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None:

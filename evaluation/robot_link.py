@@ -157,44 +157,47 @@ class RobotBus:
     def publish_trial_event(self, event: dict[str, Any]) -> None:
         self.session.put(keys.trial_events(), json.dumps(event))
 
+    def _ask(self, key: str, request: dict, timeout: float, error: type[Exception], what: str) -> dict[str, Any] | None:
+        """The JSON object of the first reply of queryable ``key`` (None: no reply in time); ``error`` when the
+        reply is an error or unreadable, or does not say ``"ok": true``."""
+        for reply in self.session.get(key, payload=json.dumps(request), timeout=timeout):
+            if reply.ok is None:
+                raise error(f"{what} failed: {reply.err.payload.to_string()}")
+            try:
+                return _json_object(reply.ok.payload.to_bytes())
+            except DecodeError as exc:
+                raise error(f"{what}: unreadable reply: {exc}") from None
+        return None
+
     def reset(self, ns: str, pose: tuple[float, float, float], timeout: float) -> tuple[float, float, float]:
         """Move the virtual robot to ``pose`` through its reset queryable; returns the pose it reports."""
-        request = json.dumps({"x": pose[0], "y": pose[1], "yaw": pose[2]})
-        for reply in self.session.get(keys.sim_reset(ns), payload=request, timeout=timeout):
-            if reply.ok is None:
-                raise ResetError(f"reset of '{ns or '/'}' failed: {reply.err.payload.to_string()}")
-            try:
-                answer = _json_object(reply.ok.payload.to_bytes())
-            except DecodeError as exc:
-                raise ResetError(f"reset of '{ns or '/'}': unreadable reply: {exc}") from None
-            if answer.get("ok") is not True:
-                raise ResetError(f"the virtual robot '{ns or '/'}' refused the reset: {answer.get('error')}")
-            x, y, yaw = (float(v) for v in answer.get("pose", pose))
-            return x, y, yaw
-        raise ResetError(f"no virtual robot answered on {keys.sim_reset(ns)} within {timeout} s "
-                         "(is `arena sim robot` running with this namespace?)")
+        answer = self._ask(keys.sim_reset(ns), {"x": pose[0], "y": pose[1], "yaw": pose[2]}, timeout, ResetError,
+                           f"reset of '{ns or '/'}'")
+        if answer is None:
+            raise ResetError(f"no virtual robot answered on {keys.sim_reset(ns)} within {timeout} s "
+                             "(is `arena sim robot` running with this namespace?)")
+        if answer.get("ok") is not True:
+            raise ResetError(f"the virtual robot '{ns or '/'}' refused the reset: {answer.get('error')}")
+        x, y, yaw = (float(v) for v in answer.get("pose", pose))
+        return x, y, yaw
 
     def select_model(self, ns: str, model_id: str, timeout: float) -> dict[str, Any]:
         """Tell the agent of ``ns`` to drive with ``model_id`` from now on; returns its confirmation
         (``model``, ``hash``, ``algorithm``, ``source``)."""
         where = f"'{ns or '/'}'"
-        for reply in self.session.get(keys.agent_select(ns), payload=json.dumps({"model": model_id}), timeout=timeout):
-            if reply.ok is None:
-                raise SelectError(f"model selection on {where} failed: {reply.err.payload.to_string()}")
-            try:
-                answer = _json_object(reply.ok.payload.to_bytes())
-            except DecodeError as exc:
-                raise SelectError(f"model selection on {where}: unreadable reply: {exc}") from None
-            if answer.get("ok") is not True:
-                held = answer.get("models")
-                holds = f" (it holds {', '.join(map(str, held))})" if isinstance(held, list) else ""
-                raise SelectError(f"the agent of {where} refused model {model_id!r}: {answer.get('error')}{holds}")
-            if answer.get("model") != model_id:
-                raise SelectError(f"the agent of {where} was asked for model {model_id!r} and confirmed "
-                                  f"{answer.get('model')!r}")
-            return answer
-        raise SelectError(f"no agent answered on {keys.agent_select(ns)} within {timeout} s (start it with "
-                          f"`arena agent run --model {model_id} ...`, one --model per model of the session)")
+        answer = self._ask(keys.agent_select(ns), {"model": model_id}, timeout, SelectError,
+                           f"model selection on {where}")
+        if answer is None:
+            raise SelectError(f"no agent answered on {keys.agent_select(ns)} within {timeout} s (start it with "
+                              f"`arena agent run --model {model_id} ...`, one --model per model of the session)")
+        if answer.get("ok") is not True:
+            held = answer.get("models")
+            holds = f" (it holds {', '.join(map(str, held))})" if isinstance(held, list) else ""
+            raise SelectError(f"the agent of {where} refused model {model_id!r}: {answer.get('error')}{holds}")
+        if answer.get("model") != model_id:
+            raise SelectError(f"the agent of {where} was asked for model {model_id!r} and confirmed "
+                              f"{answer.get('model')!r}")
+        return answer
 
     def close(self) -> None:
         for entity in self._entities:

@@ -45,14 +45,16 @@ def command_inbox(session, ns: str) -> queue.Queue:
     return inbox
 
 
-def first_stop_after(inbox: queue.Queue, t0: float, timeout: float = 3.0) -> float:
-    """Seconds from ``t0`` to the first zero Twist received after it."""
+def first_stop_after(inbox: queue.Queue, t0: float, timeout: float = 3.0, still: float | None = None) -> float:
+    """Seconds from ``t0`` to the first zero Twist received after it (``still``: the first (t, v, w) with both
+    speeds under it, e.g. the simulator's truth at rest)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
             t, v, w = inbox.get(timeout=0.1)
         except queue.Empty:
             continue
-        if t >= t0 and v == 0.0 and w == 0.0:
+        at_rest = v == 0.0 and w == 0.0 if still is None else abs(v) < still and abs(w) < still
+        if t >= t0 and at_rest:
             return t - t0
-    raise AssertionError("the robot was never told to stop")
+    raise AssertionError("the robot was never told to stop" if still is None else "the robot never came to rest")

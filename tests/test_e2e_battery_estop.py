@@ -13,7 +13,7 @@ import sys
 import time
 
 import pytest
-from e2e_helpers import start_next_trial
+from e2e_helpers import first_stop_after, start_next_trial
 from helpers import REPO, free_port, shipped_model, wait_until
 
 from arena.pipeline import Pipeline
@@ -60,19 +60,6 @@ def _drain(inbox: queue.Queue) -> list:
     while not inbox.empty():
         out.append(inbox.get_nowait())
     return out
-
-
-def _stopped_after(inbox: queue.Queue, t0: float, timeout: float = 3.0) -> float:
-    """Seconds from ``t0`` to the first truth tick at rest after it."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        try:
-            t, v, w = inbox.get(timeout=0.1)
-        except queue.Empty:
-            continue
-        if t >= t0 and abs(v) < STILL and abs(w) < STILL:
-            return t - t0
-    raise AssertionError("the robot never came to rest")
 
 
 def test_a_draining_battery_warns_then_pauses_the_session_and_each_trial_keeps_its_voltages(pipe):
@@ -139,7 +126,7 @@ def test_emergency_stop_halts_the_robot_within_half_a_second_with_the_agent_sigs
         _drain(commands)
         asked = time.monotonic()
         out = pipe.api.post("/api/stop", {"namespace": NS, "operator": "tester", "reason": "test"})
-        took = _stopped_after(truth, asked)
+        took = first_stop_after(truth, asked, still=STILL)
         # the agent is stopped: the zero Twists on cmd_vel are the service's own, long before the robot's
         # 0.5 s motor timeout would have stopped it
         zero_at = min(t for t, v, w in _drain(commands) if t >= asked and (v, w) == (0.0, 0.0)) - asked
