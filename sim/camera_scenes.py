@@ -114,8 +114,10 @@ def render_frames(r: OverheadRenderer, robots: dict[int, Trajectory], occlusions
                   vary_gain: bool = True) -> Iterator[RenderedFrame]:
     """Frames of every robot (marker id -> trajectory) moving together. ``occlusions`` maps a frame index to
     {marker id: (u0, v0, u1, v1)} (see ``sim.render.RobotView``); a marker counts as visible when it is
-    wholly in view and not occluded."""
+    wholly in view and not occluded. The sequence starts the renderer's frame noise afresh
+    (:meth:`OverheadRenderer.restart`): the same arguments give the same frames, whatever was rendered before."""
     occlusions = occlusions or {}
+    r.restart()
     n = len(next(iter(robots.values())).t)
     for i in range(n):
         views, hidden = [], occlusions.get(i, {})

@@ -161,6 +161,7 @@ class OverheadRenderer:
         if o.noise_sigma > 0:
             shape = (self.camera.height + NOISE_PAD, self.camera.width + NOISE_PAD, 3)
             self._noise = np.round(self._rng.normal(0.0, o.noise_sigma, shape)).astype(np.int16)
+        self._first_frame_state = self._rng.bit_generator.state  # where restart() puts the per-frame stream
         lx, ly = o.body_size
         body = np.array([[lx / 2, ly / 2], [-lx / 2, ly / 2], [-lx / 2, -ly / 2], [lx / 2, -ly / 2]])
         self._local = np.concatenate([
@@ -199,6 +200,11 @@ class OverheadRenderer:
             self._textures[marker_id] = marker_texture(o.marker_dictionary, marker_id, module_px, margin_px,
                                                        INK_BLACK, PLATE_WHITE)
         return self._textures[marker_id]
+
+    def restart(self) -> None:
+        """Put the per-frame random stream (the noise offsets) back to where the constructor left it, so a
+        sequence rendered next is the same whatever this renderer drew before (a shared, cached renderer)."""
+        self._rng.bit_generator.state = self._first_frame_state
 
     def render(self, robots=(), t: float = 0.0) -> tuple[np.ndarray, FrameTruth]:
         """One BGR uint8 frame with ``robots`` (RobotView) in it, and the frame's ground truth."""

@@ -110,6 +110,8 @@ def test_same_seed_same_frames_other_seed_other_noise():
     assert all(np.array_equal(x, y) for x, y in zip(frames_a, frames_b))
     assert not np.array_equal(frames_a[0], frames_a[1])  # fresh noise each frame
     assert not np.array_equal(frames_a[0], c.render(views)[0])
+    a.restart()  # a renderer shared by several sequences (camera_scenes.renderer is cached) starts each afresh
+    assert all(np.array_equal(a.render(views)[0], x) for x in frames_a)
 
 
 def test_occluded_marker_is_not_detected_but_kept_in_truth(plain):

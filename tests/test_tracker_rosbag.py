@@ -188,9 +188,9 @@ def test_sqlite_recording_of_raw_images_stamps_frames_with_the_header_stamp(scen
     assert [(i, p.state) for i, p in from_folder] == [(i, "tracking") for i in range(FRAMES)]
     dxy = max(math.hypot(p.x - q.x, p.y - q.y) for (_, p), (_, q) in zip(from_bag, from_folder))
     dyaw = max(abs(math.remainder(p.yaw - q.yaw, math.tau)) for (_, p), (_, q) in zip(from_bag, from_folder))
-    # measured 1.7e-5 m / 5.5e-4 rad here and 6.7e-5 m / 1.28e-3 rad in a CI run of the whole suite (the same
-    # inputs: why the drift differs between runs is not known yet); far under the tracker's own 0.3 deg p95
-    assert dxy < 1.5e-4 and dyaw < 2.5e-3, (dxy, dyaw)
+    # measured 1.72e-5 m / 5.49e-4 rad, the same in every run since render_frames restarts the cached
+    # renderer's frame noise (before, earlier tests drawing from it changed these frames: 6.7e-5 m in CI)
+    assert dxy < 3e-5 and dyaw < 1e-3, (dxy, dyaw)
 
     assert track(root, str(tmp_path / "bag" / "bag.db3"), tmp_path / "p.csv", "--truth-topic", "tb3_1=odom") == 0
     printed = capsys.readouterr().out
