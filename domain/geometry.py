@@ -73,6 +73,12 @@ class Obstacles:
         faces |= ~np.bincount(box, weights=faces, minlength=box.max(initial=-1) + 1).astype(bool)[box]
         return np.flatnonzero(faces)
 
+    def edge_arrays(self, inner: bool = False):
+        """``(start (S, 2), edge (S, 2), squared length (S, 1), first row of each box)`` of the region's edges
+        (``inner``) or of every edge: what a compiled mirror of these queries needs (``sim.step_kernel``)."""
+        edges = self._inner if inner else self._all
+        return edges.start, edges.edge, edges.len2, edges.group_starts
+
     def clearance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (N,) from each point to the nearest obstacle surface, negative inside one."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 2)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from domain.scan import OBSERVED_BEAMS, REDUCTIONS, observation_ranges, valid_returns
+from domain.scan import OBS_RANGE_MAX, OBSERVED_BEAMS, REDUCTIONS, beam_indices, observation_ranges, valid_returns
 from domain.task import TaskConfig, in_bounds, judge, observe
 from domain.world import World, load_world
 from sim.goals import MIN_GOAL_DISTANCE, GoalSampler
@@ -40,7 +40,9 @@ START_CLEARANCE = 0.2  # m: jittered evaluation starts keep this clearance (a co
 
 
 class BatchedNavEnv:
-    """``reset() -> obs (N, 26)``; ``step(actions (N,)) -> obs, reward, terminated, truncated, info``."""
+    """``reset() -> obs (N, 26)``; ``step(actions (N,)) -> obs, reward, terminated, truncated, info``.
+    ``compiled``: step with :mod:`sim.step_kernel` where it applies (the same results, several times faster
+    at few copies); False steps in numpy, the reference the kernel is tested against."""
 
     def __init__(
         self,
@@ -55,6 +57,7 @@ class BatchedNavEnv:
         randomisation: Randomisation | None = None,
         random_starts: bool = False,
         observation: str = "beam",
+        compiled: bool = True,
     ):
         if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
             raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
@@ -78,6 +81,7 @@ class BatchedNavEnv:
         self._rays = (self._offsets[:, None] + spread[None, :]).reshape(-1)  # every cast ray's angle, in order
         self._lags = lidar.beam_lags(OBSERVED_BEAMS)
         self._angular = np.asarray(self.task.actions)
+        self._forward = np.full(self.n_envs, self.task.linear_speed)  # every step's commanded v
         self.random_starts = random_starts
         self._sampler = GoalSampler(self.world, min_start_distance=0.0 if random_starts else MIN_GOAL_DISTANCE)
         self._drive = Drive(self.n_envs, self.realism, self.task.dt)
@@ -93,7 +97,32 @@ class BatchedNavEnv:
         self._jittered = eval_mode and max(self.jitter) > 0
         s = self.world.spawn
         self._spawn_distances = self._obstacles.cast([[s.x, s.y]], [s.yaw], self._rays)[0]
+        self._compiled = self._compiled_step() if compiled else None
         self.seed(seed)
+
+    def _compiled_step(self):
+        """``step(poses, v, w, lidar noise, goals, steps)`` of :mod:`sim.step_kernel` bound to this env, where
+        it computes what :meth:`_step_numpy` does: the ideal lidar without dropouts (the paper's simulator),
+        the ``beam`` observation, no latency and no randomisation; else None."""
+        lidar = self.lidar
+        if not (lidar.is_ideal and lidar.dropout == 0 and self.randomisation is None and self.observation == "beam"
+                and self.realism.latency == 0):
+            return None
+        from sim import step_kernel  # numba loads only for the envs that use it
+
+        obstacles = self._obstacles
+        geometry = (step_kernel.edge_table(obstacles, inner=True), step_kernel.edge_table(obstacles, inner=False),
+                    np.ascontiguousarray(obstacles.circles),
+                    np.column_stack([np.cos(self._rays), np.sin(self._rays)]).astype(np.float32),
+                    beam_indices(len(self._rays), float(self._rays[0]), float(self._rays[1] - self._rays[0])))
+        params = step_kernel.step_params(self.task, self.world, lidar.noise_sigma, lidar.range_min, lidar.range_max,
+                                         OBS_RANGE_MAX, obstacles.region)
+        kernel = step_kernel.step
+
+        def step(poses, v, w, noise, goals, steps):
+            return kernel(poses, v, w, noise, goals, steps, *geometry, params)
+
+        return step
 
     # ----- seeding and episodes
 
@@ -238,15 +267,28 @@ class BatchedNavEnv:
         motor = noise[:, self._lidar_width :] if self.realism.motor_noise else None
         if motor is not None and self.randomisation is not None:
             motor = motor * self._params[:, 3, None].astype(np.float32)
-        v, w = self._drive.apply(self.task.linear_speed, self._angular[actions], motor)
-        v = np.broadcast_to(v, (self.n_envs,))
+        v, w = self._drive.apply(self._forward, self._angular[actions], motor)
+        self._steps += 1
+        if self._compiled is not None:
+            obs, outcome, reward, terminated, truncated = self._compiled(self._poses, v, w, noise[:, : self._lidar_width],
+                                                                         self._goals, self._steps)
+        else:
+            obs, outcome, reward, terminated, truncated = self._step_numpy(v, w, noise)
+        self._velocity[:, 0], self._velocity[:, 1] = v, w
+        info = {"final_obs": obs.copy(), "outcome": outcome, "pose": self._poses.copy()}
+        ended = np.flatnonzero(outcome)
+        if len(ended):
+            obs[ended] = self._start_episodes(ended)
+        return obs, reward, terminated, truncated, info
+
+    def _step_numpy(self, v: np.ndarray, w: np.ndarray, noise: np.ndarray):
+        """Motion, sensing and judgement of a step in numpy (every model, every observation)."""
         latency = self._params[:, 0]
         if self.realism.latency or self.randomisation is not None:  # the previous command, then this one
             self._poses = integrate(self._poses, self._velocity[:, 0], self._velocity[:, 1], np.minimum(latency, self.task.dt))
             self._poses = integrate(self._poses, v, w, np.maximum(self.task.dt - latency, 0.0))
         else:
             self._poses = integrate(self._poses, v, w, self.task.dt)
-        self._steps += 1
         poses = self._poses
         lidar_noise = self._lidar_noise(noise[:, : self._lidar_width], slice(None))
         if self.lidar.is_ideal:
@@ -257,15 +299,10 @@ class BatchedNavEnv:
             beam_poses = self._sweep(poses, v, w, latency) if self.lidar.sweep_time > 0 else poses
             published = sense(self._obstacles, beam_poses, self.lidar, OBSERVED_BEAMS, lidar_noise,
                               self._dropout(slice(None)), self._spread)
-        self._velocity[:, 0], self._velocity[:, 1] = v, w
         obs = observe(self._observed(published), poses, self._goals)
         outcome, reward, terminated, truncated = judge(self.task, clear, obs, in_bounds(self.world, poses), self._steps,
                                                        self._nearest_return(published))
-        info = {"final_obs": obs.copy(), "outcome": outcome, "pose": poses.copy()}
-        ended = np.flatnonzero(outcome)
-        if len(ended):
-            obs[ended] = self._start_episodes(ended)
-        return obs, reward, terminated, truncated, info
+        return obs, outcome, reward, terminated, truncated
 
     def _sweep(self, poses: np.ndarray, v: np.ndarray, w: np.ndarray, latency: np.ndarray) -> np.ndarray:
         """Robot poses (N, 24, 3) at each observed beam's measurement time: back along this step's arc for
@@ -281,7 +318,7 @@ class BatchedNavEnv:
 
     def _check_actions(self, actions) -> np.ndarray:
         actions = np.asarray(actions)
-        if actions.shape != (self.n_envs,) or not np.issubdtype(actions.dtype, np.integer):
+        if actions.shape != (self.n_envs,) or actions.dtype.kind not in "iu":
             raise ValueError(f"expected {self.n_envs} integer actions, got shape {actions.shape} {actions.dtype}")
         if actions.min() < 0 or actions.max() >= len(self._angular):
             raise ValueError(f"actions must lie in [0, {len(self._angular)}), got {actions.min()}..{actions.max()}")

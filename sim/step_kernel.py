@@ -1,0 +1,196 @@
+"""The paper's simulator step compiled with numba: motion, clearance, the observed beams, the ideal lidar's
+noise, the observation and the task's judgement of every copy in one call.
+
+Why: at one copy, :meth:`sim.vec_env.BatchedNavEnv.step` in numpy is some eighty array calls of a few
+microseconds each, whatever the work; this kernel does the same arithmetic in one call, so one copy steps
+several times faster (and a large batch no slower). It mirrors, operation for operation and in the same
+precision, :func:`sim.kinematics.integrate`, :meth:`domain.geometry.Obstacles.sense`,
+:meth:`sim.lidar.LidarModel.measure` (the ideal model), :func:`domain.scan.observation_ranges` (``beam``),
+:func:`domain.task.observe`, :func:`domain.task.in_bounds` and :func:`domain.task.judge`, so its results are
+those of the numpy path bit for bit (``tests/test_sim_step_kernel.py`` holds it to that). Those functions
+stay the definition; a change to them is a change here.
+
+Compiled once per machine (``cache=True``: the machine code is kept beside this file, or under
+``NUMBA_CACHE_DIR``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from domain.geometry import Obstacles
+from domain.task import OBS_SIZE, RUNNING, Outcome, TaskConfig
+from domain.world import World
+
+_TWO_PI = 2 * np.pi
+_F32_INF = np.float32(np.inf)
+# params: the step's scalars, one float64 array (one argument, so a call stays cheap)
+(_DT, _SIGMA, _RANGE_MIN, _RANGE_MAX, _OBS_MAX, _COLLISION, _GOAL_RADIUS, _MAX_STEPS, _REWARD_GOAL,
+ _REWARD_COLLISION, _XMIN, _XMAX, _YMIN, _YMAX, _RXMIN, _RXMAX, _RYMIN, _RYMAX, _HAS_REGION) = range(19)
+_SUCCESS, _COLLIDED, _TIMEOUT = Outcome.success.code, Outcome.collision.code, Outcome.timeout.code
+
+
+def edge_table(obstacles: Obstacles, inner: bool) -> np.ndarray:
+    """(S, 6) float64 rows ``(start x, start y, edge x, edge y, squared length, 1 where a box begins)``:
+    the region's edges (``inner``) or every edge of ``obstacles``."""
+    start, edge, len2, groups = obstacles.edge_arrays(inner)
+    first = np.zeros(len(start))
+    first[groups] = 1.0
+    return np.column_stack([start, edge, len2.reshape(-1), first]) if len(start) else np.zeros((0, 6))
+
+
+def step_params(task: TaskConfig, world: World, sigma: float, range_min: float, range_max: float,
+                obs_max: float, region: tuple | None) -> np.ndarray:
+    """The kernel's scalars for one env (see the ``_DT``... indices)."""
+    b = world.bounds
+    r = region if region is not None else (0.0, 0.0, 0.0, 0.0)
+    return np.array([task.dt, sigma, range_min, range_max, obs_max, task.collision_distance, task.goal_radius,
+                     task.max_steps, task.reward_goal, task.reward_collision, b.xmin, b.xmax, b.ymin, b.ymax,
+                     *r, float(region is not None)])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _wrap(angle):
+    return (angle + np.pi) % _TWO_PI - np.pi
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _clearance(px, py, edges, circles):
+    """:meth:`Obstacles._clearance` of one point against one edge set."""
+    best = np.inf
+    group_min, group_inside, open_group = np.inf, True, False
+    for j in range(edges.shape[0]):
+        sx, sy, ex, ey, len2 = edges[j, 0], edges[j, 1], edges[j, 2], edges[j, 3], edges[j, 4]
+        if edges[j, 5] and open_group:
+            best = min(best, -group_min if group_inside else group_min)
+            group_min, group_inside = np.inf, True
+        open_group = True
+        wx, wy = sx - px, sy - py
+        side = wx * ey - wy * ex
+        along = min(max(-(wx * ex + wy * ey) / len2, 0.0), 1.0)
+        group_min = min(group_min, math.hypot(wx + along * ex, wy + along * ey))
+        group_inside = group_inside and side > 0
+    if open_group:
+        best = min(best, -group_min if group_inside else group_min)
+    if circles.shape[0]:
+        nearest = np.inf
+        for c in range(circles.shape[0]):
+            nearest = min(nearest, math.hypot(circles[c, 0] - px, circles[c, 1] - py) - circles[c, 2])
+        best = min(best, nearest)
+    return best
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _fmin(a, b):
+    """np.fmin: the smaller, ignoring a NaN."""
+    if np.isnan(b):
+        return a
+    if np.isnan(a) or b < a:
+        return b
+    return a
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cast(px, py, yaw, edges, circles, beams, out):
+    """:meth:`Obstacles._cast` of one origin outside every obstacle: float32 distances into ``out`` (K,)."""
+    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+    zero = np.float32(0.0)
+    k_beams = beams.shape[0]
+    for k in range(k_beams):
+        out[k] = _F32_INF
+    for j in range(edges.shape[0]):
+        sx, sy, ex, ey = edges[j, 0], edges[j, 1], edges[j, 2], edges[j, 3]
+        wx, wy = sx - px, sy - py
+        side = wx * ey - wy * ex
+        reach = np.float32(-side) if side < 0 else _F32_INF
+        wxr, wyr = np.float32(cos_yaw * wx + sin_yaw * wy), np.float32(cos_yaw * wy - sin_yaw * wx)
+        exr, eyr = np.float32(cos_yaw * ex + sin_yaw * ey), np.float32(cos_yaw * ey - sin_yaw * ex)
+        for k in range(k_beams):
+            bc, bs = beams[k, 0], beams[k, 1]
+            denom = bs * exr - bc * eyr
+            numer = bc * wyr - bs * wxr
+            slack = np.sqrt(min(denom - numer, numer)) * zero  # 0 on a hit, NaN on a miss
+            t = reach / denom
+            if not (np.isnan(t) or np.isnan(slack)):
+                out[k] = _fmin(out[k], t if t >= slack else slack)
+    for c in range(circles.shape[0]):
+        wx, wy = circles[c, 0] - px, circles[c, 1] - py
+        excess = np.float32(wx * wx + wy * wy - circles[c, 2] ** 2)
+        wxr, wyr = np.float32(cos_yaw * wx + sin_yaw * wy), np.float32(cos_yaw * wy - sin_yaw * wx)
+        for k in range(k_beams):
+            along = beams[k, 0] * wxr + beams[k, 1] * wyr
+            hit = along - np.sqrt(abs(along) * along - excess)
+            out[k] = _fmin(out[k], hit)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def step(poses, v, w, noise, goals, steps, inner, every, circles, beams, picks, params):
+    """One control step of N copies, in place on ``poses`` (N, 3); ``v``, ``w`` (N,) applied velocities,
+    ``noise`` (N, K) float32 standard normals of the cast rays (K = len(beams)) or (N, 0) for none, ``goals``
+    (N, 2), ``steps`` (N,) the episode steps after this one, ``inner``/``every`` :func:`edge_table`,
+    ``circles`` (C, 3), ``beams`` (K, 2) float32 cos/sin of each ray, ``picks`` (24,) the observed rays.
+    Returns ``(obs (N, 26) float32, outcome int8, reward float32, terminated, truncated)``."""
+    n, k_beams = poses.shape[0], beams.shape[0]
+    dt, sigma = params[_DT], np.float32(params[_SIGMA])
+    range_min, range_max = np.float32(params[_RANGE_MIN]), np.float32(params[_RANGE_MAX])
+    obs_max, goal_radius = np.float32(params[_OBS_MAX]), np.float32(params[_GOAL_RADIUS])
+    reward_goal, reward_collision = np.float32(params[_REWARD_GOAL]), np.float32(params[_REWARD_COLLISION])
+    zero = np.float32(0.0)
+    obs = np.empty((n, OBS_SIZE), dtype=np.float32)
+    outcome = np.zeros(n, dtype=np.int8)
+    reward = np.zeros(n, dtype=np.float32)
+    terminated = np.zeros(n, dtype=np.bool_)
+    truncated = np.zeros(n, dtype=np.bool_)
+    published = np.empty(k_beams, dtype=np.float32)
+    for i in range(n):
+        # sim.kinematics.integrate (np.sinc written out as numpy computes it)
+        turn = w[i] * dt
+        x = turn / _TWO_PI
+        y = np.pi * (1.0e-20 if x == 0 else x)
+        chord = v[i] * dt * (math.sin(y) / y)
+        heading = poses[i, 2] + turn / 2
+        px = poses[i, 0] + chord * math.cos(heading)
+        py = poses[i, 1] + chord * math.sin(heading)
+        yaw = _wrap(poses[i, 2] + turn)
+        poses[i, 0], poses[i, 1], poses[i, 2] = px, py, yaw
+        # Obstacles.sense: the region's edges for a point inside it, else every edge
+        inside_region = (params[_HAS_REGION] == 0 or (params[_RXMIN] <= px <= params[_RXMAX]
+                                                      and params[_RYMIN] <= py <= params[_RYMAX]))
+        edges = inner if inside_region else every
+        clear = _clearance(px, py, edges, circles)
+        if clear < 0:  # blocked at the emitter
+            published[:] = zero
+        else:
+            _cast(px, py, yaw, edges, circles, beams, published)
+        # LidarModel._measure_ideal
+        nearest = _F32_INF
+        for k in range(k_beams):
+            d = published[k]
+            r = d
+            if noise.shape[1] and sigma != 0:
+                r = (sigma * noise[i, k] if d <= range_max else zero) + d
+            r = r if r >= zero else zero
+            r = r if r <= range_max else range_max
+            published[k] = r
+            nearest = min(nearest, r)
+        # domain.scan.observation_ranges ("beam") and domain.task.observe
+        for b in range(picks.shape[0]):
+            r = published[picks[b]]
+            ok = np.isfinite(r) and r > 0 and r >= range_min and r <= range_max
+            r = r if ok else obs_max
+            obs[i, b] = min(max(r, zero), obs_max)
+        dx, dy = goals[i, 0] - px, goals[i, 1] - py
+        obs[i, OBS_SIZE - 2] = _wrap(math.atan2(dy, dx) - yaw)
+        obs[i, OBS_SIZE - 1] = math.hypot(dx, dy)
+        # domain.task.in_bounds and judge
+        inside = params[_XMIN] <= px <= params[_XMAX] and params[_YMIN] <= py <= params[_YMAX]
+        collision = min(clear, np.float64(nearest)) < params[_COLLISION] or not inside
+        success = obs[i, OBS_SIZE - 1] < goal_radius and not collision
+        terminated[i] = success or collision
+        truncated[i] = steps[i] >= params[_MAX_STEPS] and not terminated[i]
+        outcome[i] = _SUCCESS if success else _COLLIDED if collision else _TIMEOUT if truncated[i] else RUNNING
+        reward[i] = reward_goal if success else reward_collision if collision else zero
+    return obs, outcome, reward, terminated, truncated
