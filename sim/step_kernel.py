@@ -22,7 +22,7 @@ import numba
 import numpy as np
 
 from domain.geometry import Obstacles
-from domain.task import OBS_SIZE, RUNNING, Outcome, TaskConfig
+from domain.task import RUNNING, Outcome, TaskConfig
 from domain.world import World
 
 _TWO_PI = 2 * np.pi
@@ -112,38 +112,38 @@ def _cast(px, py, yaw, edges, circles, beams, out):
             bc, bs = beams[k, 0], beams[k, 1]
             denom = bs * exr - bc * eyr
             numer = bc * wyr - bs * wxr
-            slack = np.sqrt(min(denom - numer, numer)) * zero  # 0 on a hit, NaN on a miss
-            t = reach / denom
-            if not (np.isnan(t) or np.isnan(slack)):
-                out[k] = _fmin(out[k], t if t >= slack else slack)
+            slack = min(denom - numer, numer)  # >= 0 exactly on a hit (numpy: sqrt(slack) * 0, NaN on a miss)
+            if slack >= zero:
+                slack = np.sqrt(slack) * zero
+                t = reach / denom
+                if not np.isnan(t):
+                    out[k] = _fmin(out[k], t if t >= slack else slack)
     for c in range(circles.shape[0]):
         wx, wy = circles[c, 0] - px, circles[c, 1] - py
         excess = np.float32(wx * wx + wy * wy - circles[c, 2] ** 2)
         wxr, wyr = np.float32(cos_yaw * wx + sin_yaw * wy), np.float32(cos_yaw * wy - sin_yaw * wx)
         for k in range(k_beams):
             along = beams[k, 0] * wxr + beams[k, 1] * wyr
-            hit = along - np.sqrt(abs(along) * along - excess)
-            out[k] = _fmin(out[k], hit)
+            disc = abs(along) * along - excess
+            if disc >= zero:  # else the square root is NaN: a miss
+                out[k] = _fmin(out[k], along - np.sqrt(disc))
 
 
 @numba.njit(cache=True, error_model="numpy")
-def step(poses, v, w, noise, goals, steps, inner, every, circles, beams, picks, params):
+def step(poses, v, w, noise, goals, steps, inner, every, circles, beams, picks, params,
+         obs, outcome, reward, terminated, truncated):
     """One control step of N copies, in place on ``poses`` (N, 3); ``v``, ``w`` (N,) applied velocities,
     ``noise`` (N, K) float32 standard normals of the cast rays (K = len(beams)) or (N, 0) for none, ``goals``
     (N, 2), ``steps`` (N,) the episode steps after this one, ``inner``/``every`` :func:`edge_table`,
     ``circles`` (C, 3), ``beams`` (K, 2) float32 cos/sin of each ray, ``picks`` (24,) the observed rays.
-    Returns ``(obs (N, 26) float32, outcome int8, reward float32, terminated, truncated)``."""
-    n, k_beams = poses.shape[0], beams.shape[0]
+    Fills ``obs`` (N, 26) float32, ``outcome`` int8, ``reward`` float32, ``terminated``, ``truncated`` (N,)
+    (allocated by the caller: arrays made here cost more to hand back than the whole step at one copy)."""
+    n, k_beams, last = poses.shape[0], beams.shape[0], obs.shape[1]
     dt, sigma = params[_DT], np.float32(params[_SIGMA])
     range_min, range_max = np.float32(params[_RANGE_MIN]), np.float32(params[_RANGE_MAX])
     obs_max, goal_radius = np.float32(params[_OBS_MAX]), np.float32(params[_GOAL_RADIUS])
     reward_goal, reward_collision = np.float32(params[_REWARD_GOAL]), np.float32(params[_REWARD_COLLISION])
     zero = np.float32(0.0)
-    obs = np.empty((n, OBS_SIZE), dtype=np.float32)
-    outcome = np.zeros(n, dtype=np.int8)
-    reward = np.zeros(n, dtype=np.float32)
-    terminated = np.zeros(n, dtype=np.bool_)
-    truncated = np.zeros(n, dtype=np.bool_)
     published = np.empty(k_beams, dtype=np.float32)
     for i in range(n):
         # sim.kinematics.integrate (np.sinc written out as numpy computes it)
@@ -183,14 +183,13 @@ def step(poses, v, w, noise, goals, steps, inner, every, circles, beams, picks, 
             r = r if ok else obs_max
             obs[i, b] = min(max(r, zero), obs_max)
         dx, dy = goals[i, 0] - px, goals[i, 1] - py
-        obs[i, OBS_SIZE - 2] = _wrap(math.atan2(dy, dx) - yaw)
-        obs[i, OBS_SIZE - 1] = math.hypot(dx, dy)
+        obs[i, last - 2] = _wrap(math.atan2(dy, dx) - yaw)
+        obs[i, last - 1] = math.hypot(dx, dy)
         # domain.task.in_bounds and judge
         inside = params[_XMIN] <= px <= params[_XMAX] and params[_YMIN] <= py <= params[_YMAX]
         collision = min(clear, np.float64(nearest)) < params[_COLLISION] or not inside
-        success = obs[i, OBS_SIZE - 1] < goal_radius and not collision
+        success = obs[i, last - 1] < goal_radius and not collision
         terminated[i] = success or collision
         truncated[i] = steps[i] >= params[_MAX_STEPS] and not terminated[i]
         outcome[i] = _SUCCESS if success else _COLLIDED if collision else _TIMEOUT if truncated[i] else RUNNING
         reward[i] = reward_goal if success else reward_collision if collision else zero
-    return obs, outcome, reward, terminated, truncated

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from domain.scan import OBS_RANGE_MAX, OBSERVED_BEAMS, REDUCTIONS, beam_indices, observation_ranges, valid_returns
-from domain.task import TaskConfig, in_bounds, judge, observe
+from domain.task import OBS_SIZE, TaskConfig, in_bounds, judge, observe
 from domain.world import World, load_world
 from sim.goals import MIN_GOAL_DISTANCE, GoalSampler
 from sim.kinematics import Drive, Realism, integrate
@@ -117,10 +117,13 @@ class BatchedNavEnv:
                     beam_indices(len(self._rays), float(self._rays[0]), float(self._rays[1] - self._rays[0])))
         params = step_kernel.step_params(self.task, self.world, lidar.noise_sigma, lidar.range_min, lidar.range_max,
                                          OBS_RANGE_MAX, obstacles.region)
-        kernel = step_kernel.step
+        kernel, n = step_kernel.step, self.n_envs
 
         def step(poses, v, w, noise, goals, steps):
-            return kernel(poses, v, w, noise, goals, steps, *geometry, params)
+            out = (np.empty((n, OBS_SIZE), np.float32), np.empty(n, np.int8), np.empty(n, np.float32),
+                   np.empty(n, np.bool_), np.empty(n, np.bool_))
+            kernel(poses, v, w, noise, goals, steps, *geometry, params, *out)
+            return out
 
         return step
 
@@ -262,12 +265,12 @@ class BatchedNavEnv:
         ``info``: ``final_obs`` (N, 26) the observations this step produced (before any auto-reset),
         ``outcome`` (N,) int8 (``RUNNING`` or an :attr:`domain.task.Outcome.code`), ``pose`` (N, 3) where the step
         left each robot."""
-        actions = self._check_actions(actions)
+        angular = self._angular_speeds(actions)
         noise = self._step_noise.next()
         motor = noise[:, self._lidar_width :] if self.realism.motor_noise else None
         if motor is not None and self.randomisation is not None:
             motor = motor * self._params[:, 3, None].astype(np.float32)
-        v, w = self._drive.apply(self._forward, self._angular[actions], motor)
+        v, w = self._drive.apply(self._forward, angular, motor)
         self._steps += 1
         if self._compiled is not None:
             obs, outcome, reward, terminated, truncated = self._compiled(self._poses, v, w, noise[:, : self._lidar_width],
@@ -276,8 +279,8 @@ class BatchedNavEnv:
             obs, outcome, reward, terminated, truncated = self._step_numpy(v, w, noise)
         self._velocity[:, 0], self._velocity[:, 1] = v, w
         info = {"final_obs": obs.copy(), "outcome": outcome, "pose": self._poses.copy()}
-        ended = np.flatnonzero(outcome)
-        if len(ended):
+        if outcome.any():
+            ended = np.flatnonzero(outcome)
             obs[ended] = self._start_episodes(ended)
         return obs, reward, terminated, truncated, info
 
@@ -316,13 +319,18 @@ class BatchedNavEnv:
             out = sweep_poses(out, self._velocity[:, 0], self._velocity[:, 1], older)
         return out
 
-    def _check_actions(self, actions) -> np.ndarray:
+    def _angular_speeds(self, actions) -> np.ndarray:
+        """The commanded w (N,) of each copy's action, after checking the actions (one reduction: an action
+        past the last fails the lookup)."""
         actions = np.asarray(actions)
         if actions.shape != (self.n_envs,) or actions.dtype.kind not in "iu":
             raise ValueError(f"expected {self.n_envs} integer actions, got shape {actions.shape} {actions.dtype}")
-        if actions.min() < 0 or actions.max() >= len(self._angular):
-            raise ValueError(f"actions must lie in [0, {len(self._angular)}), got {actions.min()}..{actions.max()}")
-        return actions
+        if actions.dtype.kind == "u" or actions.min() >= 0:
+            try:
+                return self._angular[actions]
+            except IndexError:
+                pass
+        raise ValueError(f"actions must lie in [0, {len(self._angular)}), got {actions.min()}..{actions.max()}")
 
     # ----- state, read-only copies
 
