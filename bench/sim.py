@@ -1,12 +1,22 @@
-"""Simulator speed on one core, side by side with IR-SIM: agent steps/s and full 360-beam scans/s.
+"""Simulator speed on one core, side by side with IR-SIM and IR-SIM-X: agent steps/s and full 360-beam scans/s.
 
-Agent step = one control step of every copy: motion, the 24-beam observation with noise, rewards,
-termination and auto-reset (arena), or motion, lidar and the same 26-float observation built from the
-robot's scan (IR-SIM 2.7.5, headless, N non-interacting robots in one world). Full scan = 360 noisy
-beams from one pose. World: stage2 (3.7 m square with four cylinders), rebuilt as an IR-SIM world with
-the same walls and cylinders and a diff-drive robot of radius 0.105 m. Rates are per CPU second, medians
-of several repeats; ratios are against IR-SIM measured in the same run. Targets: >= 200,000 agent
-steps/s at N = 256 and >= 50x IR-SIM per agent step.
+Agent step = one control step of one copy: motion, the 24-beam observation with noise, rewards, termination
+and auto-reset (arena's ``BatchedNavEnv``, N copies in one batch, with its compiled step, and with its numpy
+step for reference), or motion, lidar and the same 26-float observation built from the robot's scan (IR-SIM
+2.7.5 and IR-SIM-X 1.1.4, IR-SIM's fork with C++ lidar, collision and kinematics; headless). Each peer runs
+two ways: N independent single-robot environments (its best case: a world's cost per robot grows with its
+robots; IR-SIM keeps its world in module globals, so each environment needs a process of its own, and N
+of them do per CPU second what one does) and one world of N non-interacting robots. Full scan = 360 noisy
+beams from one pose (arena: ``sim.lidar.scan`` of N poses at once; the peers: robot-steps of a single-robot
+environment with a 360-beam lidar). World: stage2 (3.7 m square with four cylinders), rebuilt as an IR-SIM
+world with the same walls and cylinders and a diff-drive robot of radius 0.105 m. Rates are per CPU second of the process
+that does the work (the peers run as their own processes, bench/irsim_peer.py), medians of several
+repeats; ratios are against peers measured in the same run. IR-SIM-X installs the same ``irsim`` package
+as IR-SIM, so it runs from a virtual environment of its own, made on first use under
+``~/.cache/arena-bench`` (a few minutes: it compiles its C++ core).
+
+Targets: >= 50x IR-SIM (independent environments) at N = 1, >= 500x at N = 256, ahead of IR-SIM-X (its
+faster way) at every N, all per agent step; >= 200,000 agent steps/s at N = 256.
 
     .venv/bin/python bench/sim.py [--repeats 5] [--sizes 1 64 256] [--seconds 1.0]
 """
@@ -16,21 +26,20 @@ from __future__ import annotations
 import os
 
 for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-    os.environ[_var] = "1"  # single thread, before numpy loads
+    os.environ[_var] = "1"  # single thread, before numpy loads (and in the peers' processes)
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import math  # noqa: E402
-import statistics  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from bench.irsim_peer import rate  # noqa: E402
 from bench.report import table, write_section  # noqa: E402
 from domain.scan import OBSERVED_BEAMS  # noqa: E402
 from domain.task import TaskConfig  # noqa: E402
@@ -39,41 +48,23 @@ from sim.kinematics import ROBOT_RADIUS  # noqa: E402
 from sim.lidar import LDS01, scan  # noqa: E402
 from sim.vec_env import BatchedNavEnv  # noqa: E402
 
-TARGET_STEPS = 200_000
-TARGET_RATIO = 50.0
-IRSIM_REPEATS = 3  # an IR-SIM step of 256 robots with 360-beam lidars takes seconds
+TARGET_STEPS = 200_000  # agent steps/s at N = 256
+TARGET_AT_1, TARGET_AT_256 = 50.0, 500.0  # x IR-SIM in independent environments
+IRSIM_REPEATS = 3  # a peer's step of 256 robots takes about a second
+IRSIMX = "irsim-x==1.1.4"
+IRSIMX_VENV = Path.home() / ".cache" / "arena-bench" / "irsimx-1.1.4-venv"
+PEER = Path(__file__).resolve().parent / "irsim_peer.py"
 ACTIONS = np.array(TaskConfig.paper().actions)
-
-
-def rate(run, units: int, seconds: float, repeats: int) -> float:
-    """Median units per CPU second of ``run(k)`` (k iterations of ``units`` each), k sized so a repeat
-    takes about ``seconds``. CPU time (single thread) rather than wall time, as the machine is shared;
-    the sizing runs double as warm-up, and one that already took ``seconds`` counts as a repeat."""
-    k, rates = 1, []
-    while True:
-        start = time.process_time()
-        run(k)
-        took = max(time.process_time() - start, 1e-9)
-        if took >= seconds / 20:
-            break
-        k *= 2
-    if took >= seconds:
-        rates.append(k * units / took)
-    k = max(1, round(k * seconds / took))
-    while len(rates) < repeats:
-        start = time.process_time()
-        run(k)
-        rates.append(k * units / max(time.process_time() - start, 1e-9))
-    return statistics.median(rates)
 
 
 # ----- arena
 
 
-def arena_steps(world: World, n: int, seconds: float, repeats: int) -> float:
-    env = BatchedNavEnv(world, n_envs=n, seed=0)
+def arena_steps(world: World, n: int, seconds: float, repeats: int, compiled: bool = True) -> float:
+    env = BatchedNavEnv(world, n_envs=n, seed=0, compiled=compiled)
     env.reset()
     actions = np.random.default_rng(0).integers(0, len(ACTIONS), (4096, n))
+    env.step(actions[-1])  # loads (or compiles) the kernel outside the timing
 
     def run(k: int) -> None:
         for i in range(k):
@@ -102,16 +93,16 @@ def arena_scans(world: World, n: int, seconds: float, repeats: int) -> float:
     return rate(run, n, seconds, repeats)
 
 
-# ----- IR-SIM
+# ----- IR-SIM and IR-SIM-X, each in a process of its own (bench/irsim_peer.py)
 
 
-def irsim_world(world: World, n: int, beams: int, path: Path) -> Path:
-    """``world`` as an IR-SIM YAML file with ``n`` unobstructed diff-drive robots at the spawn."""
+def irsim_config(world: World, n: int, beams: int) -> dict:
+    """``world`` as an IR-SIM world (its YAML's content) with ``n`` unobstructed diff-drive robots at the spawn."""
     b, margin = world.bounds, 0.3
     s = world.spawn
     lidar = {"name": "lidar2d", "range_min": LDS01.range_min, "range_max": LDS01.range_max, "number": beams,
              "angle_range": 2 * math.pi, "noise": True, "std": LDS01.noise_sigma, "angle_std": 0.0}
-    config = {
+    return {
         "world": {"width": b.xmax - b.xmin + 2 * margin, "height": b.ymax - b.ymin + 2 * margin,
                   "offset": [b.xmin - margin, b.ymin - margin], "step_time": TaskConfig.paper().dt,
                   "collision_mode": "unobstructed"},
@@ -122,33 +113,38 @@ def irsim_world(world: World, n: int, beams: int, path: Path) -> Path:
                       "state": [*w.center, math.radians(w.yaw_deg)]} for w in world.walls]
         + [{"shape": {"name": "circle", "radius": c.radius}, "state": [*c.center, 0.0]} for c in world.cylinders],
     }
-    path.write_text(yaml.safe_dump(config))
-    return path
 
 
-def irsim_rate(world: World, n: int, beams: int, seconds: float, repeats: int, observe: bool) -> float:
-    """IR-SIM robot-steps/s with ``beams``-beam lidars; ``observe`` also builds each robot's observation."""
-    import irsim
+def irsimx_python() -> Path:
+    """The interpreter of IR-SIM-X's own virtual environment, made on first use: irsim-x installs the same
+    ``irsim`` package as ir-sim, so the two cannot share the benchmark's environment."""
+    python = IRSIMX_VENV / "bin" / "python"
+    check = [str(python), "-c", "import irsim, yaml"]
+    if python.exists() and subprocess.run(check, capture_output=True).returncode == 0:
+        return python
+    print(f"making {IRSIMX_VENV} with {IRSIMX} (it compiles its C++ core: minutes)", flush=True)
+    subprocess.run([sys.executable, "-m", "venv", "--clear", str(IRSIMX_VENV)], check=True)
+    subprocess.run([str(python), "-m", "pip", "install", "--quiet", IRSIMX, f"numpy=={np.__version__}", "pyyaml"],
+                   check=True)
+    subprocess.run(check, check=True)
+    return python
 
-    with tempfile.TemporaryDirectory() as tmp:
-        env = irsim.make(str(irsim_world(world, n, beams, Path(tmp) / "world.yaml")), display=False,
-                         disable_all_plot=True, log_level="ERROR", seed=0)
-    rng = np.random.default_rng(0)
-    goal = np.array(world.evaluation_goals[0])
-    picks = np.linspace(0, beams, len(OBSERVED_BEAMS), endpoint=False).astype(int)
 
-    def run(k: int) -> None:
-        for _ in range(k):
-            w = ACTIONS[rng.integers(0, len(ACTIONS), n)]
-            env.step([np.array([[0.15], [wi]]) for wi in w])
-            if observe:
-                for robot in env.robot_list:
-                    x, y, yaw = robot.state[:3, 0]
-                    ranges = np.minimum(robot.get_lidar_scan()["ranges"][picks], LDS01.range_max)
-                    heading = (math.atan2(goal[1] - y, goal[0] - x) - yaw + math.pi) % (2 * math.pi) - math.pi
-                    np.r_[ranges, heading, math.hypot(*(goal - (x, y)))].astype(np.float32)
-
-    return rate(run, n, seconds, repeats)
+def peer(python: Path, world: World, robots: int, beams: int, seconds: float) -> dict:
+    """A peer's robot-steps per CPU second of its own process, running one world of ``robots`` robots
+    (1: one of N independent environments, which need a process each) with ``beams``-beam lidars,
+    building each robot's observation when ``beams`` is the observation's."""
+    observe = beams == len(OBSERVED_BEAMS)
+    spec = {"config": irsim_config(world, robots, beams),
+            "observe": observe, "actions": ACTIONS.tolist(), "linear": TaskConfig.paper().linear_speed,
+            "goal": list(world.evaluation_goals[0]), "range_max": LDS01.range_max,
+            "picks": np.linspace(0, beams, len(OBSERVED_BEAMS), endpoint=False).astype(int).tolist(),
+            "seconds": seconds, "repeats": IRSIM_REPEATS}
+    done = subprocess.run([str(python), str(PEER)], input=json.dumps(spec), capture_output=True, text=True)
+    lines = [line for line in done.stdout.splitlines() if line.startswith("RESULT ")]
+    if done.returncode or not lines:
+        raise RuntimeError(f"{python} {PEER.name} failed ({done.returncode}): {done.stderr[-2000:]}")
+    return json.loads(lines[-1][len("RESULT "):])
 
 
 def main() -> None:
@@ -157,42 +153,92 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 256])
     parser.add_argument("--seconds", type=float, default=1.0, help="target duration of one repeat")
     args = parser.parse_args()
+    load = os.getloadavg()[0]
     world = load_world("stage2")
-    rows, results = [], {}
+    peers = {"IR-SIM": Path(sys.executable), "IR-SIM-X": irsimx_python()}
+    steps_rows, scan_rows, results, versions = [], [], {}, {}
+    beams = len(OBSERVED_BEAMS)
     for n in args.sizes:
-        ours_step = arena_steps(world, n, args.seconds, args.repeats)
-        theirs_step = irsim_rate(world, n, len(OBSERVED_BEAMS), args.seconds, IRSIM_REPEATS, observe=True)
+        ours = arena_steps(world, n, args.seconds, args.repeats)
+        numpy_step = arena_steps(world, n, args.seconds, args.repeats, compiled=False)
+        theirs = {}  # (peer, "independent" | "one world") -> robot-steps/s
+        for name, python in peers.items():
+            alone = peer(python, world, 1, beams, args.seconds)  # measured again at each N: its spread shows
+            versions[name] = alone["version"]
+            theirs[name, "independent"] = alone["rate"]
+            # at N = 1 both ways are one environment of one robot: measured once
+            theirs[name, "one world"] = alone["rate"] if n == 1 else peer(python, world, n, beams,
+                                                                          args.seconds)["rate"]
+        results[n] = (ours, theirs)
+        cells = [n, f"{ours:,.0f}", f"{numpy_step:,.0f}"]
+        for value in theirs.values():
+            cells += [f"{value:,.0f}", f"{ours / value:,.0f}x"]
+        steps_rows.append(cells)
+        print(f"N={n}: agent steps/s arena {ours:,.0f} (numpy step {numpy_step:,.0f}); "
+              + "; ".join(f"{p} {how} {v:,.0f} ({ours / v:,.0f}x)" for (p, how), v in theirs.items()), flush=True)
         ours_scan = arena_scans(world, n, args.seconds, args.repeats)
-        theirs_scan = irsim_rate(world, n, LDS01.n_beams, args.seconds, IRSIM_REPEATS, observe=False)
-        results[n] = (ours_step, ours_step / theirs_step)
-        rows.append([n, f"{ours_step:,.0f}", f"{theirs_step:,.0f}", f"{ours_step / theirs_step:,.0f}x",
-                     f"{ours_scan:,.0f}", f"{theirs_scan:,.0f}", f"{ours_scan / theirs_scan:,.0f}x"])
-        print(f"N={n}: agent steps/s arena {ours_step:,.0f} vs IR-SIM {theirs_step:,.0f} "
-              f"({ours_step / theirs_step:,.0f}x); 360-beam scans/s {ours_scan:,.0f} vs {theirs_scan:,.0f} "
-              f"({ours_scan / theirs_scan:,.0f}x)", flush=True)
-    biggest = max(args.sizes)
-    steps, ratio = results[biggest]
-    verdict = (f"At N = {biggest}: {steps:,.0f} agent steps/s (target {TARGET_STEPS:,}: "
-               f"{'met' if steps >= TARGET_STEPS else 'NOT met'}), {ratio:,.0f}x IR-SIM (target {TARGET_RATIO:.0f}x: "
-               f"{'met' if ratio >= TARGET_RATIO else 'NOT met'}).")
-    print(verdict)
+        cells = [n, f"{ours_scan:,.0f}"]
+        for python in peers.values():
+            value = peer(python, world, 1, LDS01.n_beams, args.seconds)["rate"]
+            cells += [f"{value:,.0f}", f"{ours_scan / value:,.0f}x"]
+        scan_rows.append(cells)
+        print(f"N={n}: 360-beam scans/s arena {ours_scan:,.0f}; " + ", ".join(cells[2:]), flush=True)
+    verdicts = verdict_lines(results)
+    print("\n".join(verdicts))
     sizes = " ".join(str(n) for n in args.sizes)
     command = f".venv/bin/python bench/sim.py --repeats {args.repeats} --sizes {sizes} --seconds {args.seconds}"
+    peer_heads = [f"{p} {how}" for p in peers for how in ("independent", "one world")]
     body = "\n\n".join([
-        "## Simulator (`sim/vec_env.py`, `sim/lidar.py`) vs IR-SIM",
-        "One core (OMP/MKL/OpenBLAS threads = 1), rates per CPU second of the benchmark process (the "
-        f"machine is shared), world `stage2`, median of {args.repeats} repeats (IR-SIM: {IRSIM_REPEATS}) of "
-        f"about {args.seconds} s. *Agent step*: one control step of one copy with the "
-        "24-beam noisy observation (arena: plus rewards, termination and auto-reset under random actions; "
-        "IR-SIM 2.7.5: headless `env.step` of N unobstructed diff-drive robots in one world, plus building "
-        "each robot's 26-float observation from its scan). *Scan*: one full 360-beam noisy scan "
-        "(arena: `sim.lidar.scan` of N poses at once; IR-SIM: robot-steps with a 360-beam lidar). "
-        f"Targets: >= {TARGET_STEPS:,} agent steps/s at N = 256 and >= {TARGET_RATIO:.0f}x IR-SIM per agent step.",
-        table(["N", "agent steps/s", "IR-SIM steps/s", "ratio", "scans/s", "IR-SIM scans/s", "ratio"], rows),
-        verdict,
-        f"Command: `{command}`",
+        "## Simulator (`sim/vec_env.py`, `sim/step_kernel.py`, `sim/lidar.py`) vs IR-SIM and IR-SIM-X",
+        f"Command: `{command}`, started at a load average (1 min) of {load:.1f} on {os.cpu_count()} cores. "
+        "One core (OMP/MKL/OpenBLAS threads = 1), rates per CPU second of the process doing the work (the "
+        "machine is shared; each peer runs in a process of its own), world `stage2`, median of "
+        f"{args.repeats} repeats (peers: {IRSIM_REPEATS}) of about {args.seconds} s.",
+        "Compared: *agent steps/s*, one control step of one copy with the 24-beam noisy observation. Arena: "
+        "`BatchedNavEnv` with N copies in one batch (plus rewards, termination and auto-reset, random "
+        "actions), with its compiled step (the default, `sim/step_kernel.py`) and, for reference, its numpy "
+        f"step (`compiled=False`). Peers: IR-SIM {versions['IR-SIM']} and IR-SIM-X {versions['IR-SIM-X']} "
+        "(IR-SIM's fork with C++ lidar, collision and kinematics), headless `env.step` plus building each "
+        "robot's 26-float observation from its scan, two ways: N *independent* single-robot environments "
+        "(their best case; IR-SIM keeps its world in module globals, so each needs a process of its own, "
+        "and N of them do per CPU second what one does: one is measured, again at each N) and *one world* "
+        "of N unobstructed diff-drive robots (at N = 1 the same thing, measured once). Ratios: arena's "
+        "compiled step over each.",
+        table(["N", "arena", "arena numpy step"] + [h for head in peer_heads for h in (head, "ratio")], steps_rows),
+        "*Scans/s*: one full 360-beam noisy scan; arena: `sim.lidar.scan` of N poses at once; peers: "
+        "robot-steps of a single-robot environment (as above: N independent ones) with a 360-beam lidar, no "
+        "observation built.",
+        table(["N", "arena"] + [h for p in peers for h in (f"{p} independent", "ratio")], scan_rows),
+        "Targets (agent steps, computed from the rows above):\n\n" + "\n".join(f"- {v}" for v in verdicts),
     ])
     write_section("sim", body)
+
+
+def verdict_lines(results: dict) -> list[str]:
+    """One line per target, each saying met or missed (or not measured, for a size the run left out)."""
+
+    def met(ok: bool) -> str:
+        return "met" if ok else "missed"
+
+    lines = []
+    for n, target in ((1, TARGET_AT_1), (256, TARGET_AT_256)):
+        if n not in results:
+            lines.append(f"N = {n}: >= {target:.0f}x IR-SIM (independent environments): not measured")
+            continue
+        ours, theirs = results[n]
+        ratio = ours / theirs["IR-SIM", "independent"]
+        lines.append(f"N = {n}: {ours:,.0f} agent steps/s, {ratio:,.0f}x IR-SIM in independent environments "
+                     f"(target >= {target:.0f}x: {met(ratio >= target)}); "
+                     f"{ours / theirs['IR-SIM', 'one world']:,.0f}x IR-SIM's one world.")
+    if 256 in results:
+        ours = results[256][0]
+        lines.append(f"N = 256: {ours:,.0f} agent steps/s (target >= {TARGET_STEPS:,}: {met(ours >= TARGET_STEPS)}).")
+    ahead = {n: ours / max(theirs["IR-SIM-X", how] for how in ("independent", "one world"))
+             for n, (ours, theirs) in results.items()}
+    lines.append("Ahead of IR-SIM-X (its faster way) at every N: "
+                 + ", ".join(f"N = {n}: {r:,.1f}x" for n, r in ahead.items())
+                 + f" ({met(all(r > 1 for r in ahead.values()))}).")
+    return lines
 
 
 if __name__ == "__main__":
