@@ -42,6 +42,7 @@ from scipy.special import ndtr
 
 from domain.config import FrozenConfig
 from domain.scan import OBS_RANGE_MAX, SCAN_BEAMS
+from sim import step_kernel
 
 if TYPE_CHECKING:
     from domain.geometry import Obstacles
@@ -190,11 +191,11 @@ def sense(obstacles: Obstacles, beam_poses: np.ndarray, lidar: LidarModel, beams
     origins = beam_poses[..., :2] + lidar.mount_x * np.stack([np.cos(yaws), np.sin(yaws)], axis=-1)
     if beam_poses.ndim == 2:  # one origin per robot: every ray from it
         rays = ((offsets[:, None] + sub[None, :]).reshape(-1)[None, :] + probe[:, None]).reshape(-1)
-        cast = obstacles.cast(origins, yaws, rays).reshape(len(origins), len(probe), k * g).transpose(0, 2, 1)
+        cast = step_kernel.cast(obstacles, origins, yaws, rays).reshape(len(origins), len(probe), k * g).transpose(0, 2, 1)
     else:  # one origin per beam (a sweep)
         n = beam_poses.shape[0]
         rays = (sub[None, :] + probe[:, None]).reshape(-1)
-        cast = obstacles.cast(origins.reshape(-1, 2), (yaws + offsets).reshape(-1), rays)
+        cast = step_kernel.cast(obstacles, origins.reshape(-1, 2), (yaws + offsets).reshape(-1), rays)
         cast = cast.reshape(n, k, len(probe), g).transpose(0, 1, 3, 2).reshape(n, k * g, len(probe))
     distances = cast[..., 0]
     incidence = None

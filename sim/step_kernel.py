@@ -1,5 +1,6 @@
-"""The paper's simulator step compiled with numba: motion, clearance, the observed beams, the ideal lidar's
-noise, the observation and the task's judgement of every copy in one call.
+"""The simulator's hot paths compiled with numba: :func:`cast`, the ray casting of every simulated scan
+(:func:`sim.lidar.sense`), and :func:`step`, the paper's simulator step (motion, clearance, the observed
+beams, the ideal lidar's noise, the observation and the task's judgement of every copy in one call).
 
 Why: at one copy, :meth:`sim.vec_env.BatchedNavEnv.step` in numpy is some eighty array calls of a few
 microseconds each, whatever the work; this kernel does the same arithmetic in one call, so one copy steps
@@ -7,8 +8,9 @@ several times faster (and a large batch no slower). It mirrors, operation for op
 precision, :func:`sim.kinematics.integrate`, :meth:`domain.geometry.Obstacles.sense`,
 :meth:`sim.lidar.LidarModel.measure` (the ideal model), :func:`domain.scan.observation_ranges` (``beam``),
 :func:`domain.task.observe`, :func:`domain.task.in_bounds` and :func:`domain.task.judge`, so its results are
-those of the numpy path bit for bit (``tests/test_sim_step_kernel.py`` holds it to that). Those functions
-stay the definition; a change to them is a change here.
+those of the numpy path bit for bit, as :func:`cast` gives :meth:`Obstacles.cast`'s numbers
+(``tests/test_sim_step_kernel.py`` holds both to that). Those functions stay the definition; a change to
+them is a change here.
 
 Compiled once per machine (``cache=True``: the machine code is kept beside this file, or under
 ``NUMBA_CACHE_DIR``).
@@ -16,7 +18,9 @@ Compiled once per machine (``cache=True``: the machine code is kept beside this 
 
 from __future__ import annotations
 
+import functools
 import math
+import weakref
 
 import numba
 import numpy as np
@@ -29,27 +33,66 @@ _TWO_PI = 2 * np.pi
 _F32_INF = np.float32(np.inf)
 # params: the step's scalars, one float64 array (one argument, so a call stays cheap)
 (_DT, _SIGMA, _RANGE_MIN, _RANGE_MAX, _OBS_MAX, _COLLISION, _GOAL_RADIUS, _MAX_STEPS, _REWARD_GOAL,
- _REWARD_COLLISION, _XMIN, _XMAX, _YMIN, _YMAX, _RXMIN, _RXMAX, _RYMIN, _RYMAX, _HAS_REGION) = range(19)
+ _REWARD_COLLISION, _XMIN, _XMAX, _YMIN, _YMAX) = range(14)
 _SUCCESS, _COLLIDED, _TIMEOUT = Outcome.success.code, Outcome.collision.code, Outcome.timeout.code
+_GEOMETRY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def edge_table(obstacles: Obstacles, inner: bool) -> np.ndarray:
-    """(S, 6) float64 rows ``(start x, start y, edge x, edge y, squared length, 1 where a box begins)``:
-    the region's edges (``inner``) or every edge of ``obstacles``."""
+def geometry(obstacles: Obstacles) -> tuple:
+    """``(inner, every, circles, region)`` of ``obstacles`` as the kernels take them (made once per
+    Obstacles): the region's edges and every edge as (S, 6) rows ``(start x, start y, edge x, edge y,
+    squared length, 1 where a box begins)``, the circles (C, 3), and ``(xmin, xmax, ymin, ymax, 1)`` of
+    the region (all zeros without one)."""
+    tables = _GEOMETRY.get(obstacles)
+    if tables is None:
+        region = (*obstacles.region, 1.0) if obstacles.region is not None else (0.0,) * 5
+        tables = (_edge_table(obstacles, True), _edge_table(obstacles, False),
+                  np.ascontiguousarray(obstacles.circles), np.array(region))
+        _GEOMETRY[obstacles] = tables
+    return tables
+
+
+def _edge_table(obstacles: Obstacles, inner: bool) -> np.ndarray:
     start, edge, len2, groups = obstacles.edge_arrays(inner)
     first = np.zeros(len(start))
     first[groups] = 1.0
     return np.column_stack([start, edge, len2.reshape(-1), first]) if len(start) else np.zeros((0, 6))
 
 
+def beam_table(offsets: np.ndarray) -> np.ndarray:
+    """(K, 2) float32 cos and sin of ray angles (K,) in the robot frame, rounded as Obstacles.cast does
+    (read-only: a scan's few sets of angles are computed once)."""
+    offsets = np.asarray(offsets, dtype=np.float64).reshape(-1)
+    return _beam_table(offsets.tobytes())
+
+
+@functools.lru_cache(maxsize=64)
+def _beam_table(offsets: bytes) -> np.ndarray:
+    angles = np.frombuffer(offsets, dtype=np.float64)
+    table = np.column_stack([np.cos(angles).astype(np.float32), np.sin(angles).astype(np.float32)])
+    table.setflags(write=False)
+    return table
+
+
 def step_params(task: TaskConfig, world: World, sigma: float, range_min: float, range_max: float,
-                obs_max: float, region: tuple | None) -> np.ndarray:
+                obs_max: float) -> np.ndarray:
     """The kernel's scalars for one env (see the ``_DT``... indices)."""
     b = world.bounds
-    r = region if region is not None else (0.0, 0.0, 0.0, 0.0)
     return np.array([task.dt, sigma, range_min, range_max, obs_max, task.collision_distance, task.goal_radius,
-                     task.max_steps, task.reward_goal, task.reward_collision, b.xmin, b.xmax, b.ymin, b.ymax,
-                     *r, float(region is not None)])
+                     task.max_steps, task.reward_goal, task.reward_collision, b.xmin, b.xmax, b.ymin, b.ymax])
+
+
+def cast(obstacles: Obstacles, origins: np.ndarray, yaws: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """:meth:`Obstacles.cast` compiled: distances (N, K) float32 from ``origins[n]`` along ``yaws[n] +
+    offsets[k]``, the same numbers."""
+    origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(-1, 2)
+    yaws = np.ascontiguousarray(yaws, dtype=np.float64).reshape(-1)
+    if len(yaws) != len(origins):
+        raise ValueError(f"expected one yaw per origin, got {len(yaws)} yaws for {len(origins)} origins")
+    beams = beam_table(offsets)
+    out = np.empty((len(origins), len(beams)), dtype=np.float32)
+    _cast_all(origins, yaws, beams, *geometry(obstacles), out)
+    return out
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -130,12 +173,32 @@ def _cast(px, py, yaw, edges, circles, beams, out):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def step(poses, v, w, noise, goals, steps, inner, every, circles, beams, picks, params,
+def _edges_for(px, py, inner, every, region):
+    """Obstacles._edge_sets for one point: the region's edges inside it, else every edge."""
+    if region[4] == 0 or (region[0] <= px <= region[1] and region[2] <= py <= region[3]):
+        return inner
+    return every
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _cast_all(origins, yaws, beams, inner, every, circles, region, out):
+    zero = np.float32(0.0)
+    for i in range(origins.shape[0]):
+        px, py = origins[i, 0], origins[i, 1]
+        edges = _edges_for(px, py, inner, every, region)
+        if _clearance(px, py, edges, circles) < 0:  # blocked at the emitter
+            out[i, :] = zero
+        else:
+            _cast(px, py, yaws[i], edges, circles, beams, out[i])
+
+
+@numba.njit(cache=True, error_model="numpy")
+def step(poses, v, w, noise, goals, steps, inner, every, circles, region, beams, picks, params,
          obs, outcome, reward, terminated, truncated):
     """One control step of N copies, in place on ``poses`` (N, 3); ``v``, ``w`` (N,) applied velocities,
     ``noise`` (N, K) float32 standard normals of the cast rays (K = len(beams)) or (N, 0) for none, ``goals``
-    (N, 2), ``steps`` (N,) the episode steps after this one, ``inner``/``every`` :func:`edge_table`,
-    ``circles`` (C, 3), ``beams`` (K, 2) float32 cos/sin of each ray, ``picks`` (24,) the observed rays.
+    (N, 2), ``steps`` (N,) the episode steps after this one, ``inner``, ``every``, ``circles``, ``region``
+    the world's :func:`geometry`, ``beams`` (K, 2) the rays' :func:`beam_table`, ``picks`` (24,) the observed rays.
     Fills ``obs`` (N, 26) float32, ``outcome`` int8, ``reward`` float32, ``terminated``, ``truncated`` (N,)
     (allocated by the caller: arrays made here cost more to hand back than the whole step at one copy)."""
     n, k_beams, last = poses.shape[0], beams.shape[0], obs.shape[1]
@@ -156,10 +219,8 @@ def step(poses, v, w, noise, goals, steps, inner, every, circles, beams, picks, 
         py = poses[i, 1] + chord * math.sin(heading)
         yaw = _wrap(poses[i, 2] + turn)
         poses[i, 0], poses[i, 1], poses[i, 2] = px, py, yaw
-        # Obstacles.sense: the region's edges for a point inside it, else every edge
-        inside_region = (params[_HAS_REGION] == 0 or (params[_RXMIN] <= px <= params[_RXMAX]
-                                                      and params[_RYMIN] <= py <= params[_RYMAX]))
-        edges = inner if inside_region else every
+        # Obstacles.sense
+        edges = _edges_for(px, py, inner, every, region)
         clear = _clearance(px, py, edges, circles)
         if clear < 0:  # blocked at the emitter
             published[:] = zero

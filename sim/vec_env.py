@@ -15,6 +15,7 @@ import numpy as np
 from domain.scan import OBS_RANGE_MAX, OBSERVED_BEAMS, REDUCTIONS, beam_indices, observation_ranges, valid_returns
 from domain.task import OBS_SIZE, TaskConfig, in_bounds, judge, observe
 from domain.world import World, load_world
+from sim import step_kernel
 from sim.goals import MIN_GOAL_DISTANCE, GoalSampler
 from sim.kinematics import Drive, Realism, integrate
 from sim.lidar import LDS01, LidarModel, sense, sweep_poses
@@ -96,7 +97,7 @@ class BatchedNavEnv:
         self._pinned_goals: np.ndarray | None = None
         self._jittered = eval_mode and max(self.jitter) > 0
         s = self.world.spawn
-        self._spawn_distances = self._obstacles.cast([[s.x, s.y]], [s.yaw], self._rays)[0]
+        self._spawn_distances = step_kernel.cast(self._obstacles, [[s.x, s.y]], [s.yaw], self._rays)[0]
         self._compiled = self._compiled_step() if compiled else None
         self.seed(seed)
 
@@ -108,15 +109,11 @@ class BatchedNavEnv:
         if not (lidar.is_ideal and lidar.dropout == 0 and self.randomisation is None and self.observation == "beam"
                 and self.realism.latency == 0):
             return None
-        from sim import step_kernel  # numba loads only for the envs that use it
-
-        obstacles = self._obstacles
-        geometry = (step_kernel.edge_table(obstacles, inner=True), step_kernel.edge_table(obstacles, inner=False),
-                    np.ascontiguousarray(obstacles.circles),
-                    np.column_stack([np.cos(self._rays), np.sin(self._rays)]).astype(np.float32),
-                    beam_indices(len(self._rays), float(self._rays[0]), float(self._rays[1] - self._rays[0])))
+        rays = self._rays
+        geometry = (*step_kernel.geometry(self._obstacles), step_kernel.beam_table(rays),
+                    beam_indices(len(rays), float(rays[0]), float(rays[1] - rays[0])))
         params = step_kernel.step_params(self.task, self.world, lidar.noise_sigma, lidar.range_min, lidar.range_max,
-                                         OBS_RANGE_MAX, obstacles.region)
+                                         OBS_RANGE_MAX)
         kernel, n = step_kernel.step, self.n_envs
 
         def step(poses, v, w, noise, goals, steps):
@@ -196,7 +193,7 @@ class BatchedNavEnv:
             if poses is None and not self._jittered and not self.random_starts:  # every start is the spawn
                 distances = np.broadcast_to(self._spawn_distances, (n, len(self._rays)))
             else:
-                distances = self._obstacles.cast(starts[:, :2], starts[:, 2], self._rays)
+                distances = step_kernel.cast(self._obstacles, starts[:, :2], starts[:, 2], self._rays)
             published = self.lidar.measure(distances, self._lidar_noise(noise, rows))
         else:  # at rest: every beam from the start pose
             published = sense(self._obstacles, starts, self.lidar, OBSERVED_BEAMS, self._lidar_noise(noise, rows),

@@ -157,6 +157,8 @@ class VirtualRobot:
         self.battery = Battery(battery or BatteryModel())
         self.obstacles = Obstacles.of(world)
         self.spawn = spawn or (world.spawn.x, world.spawn.y, world.spawn.yaw)
+        # load the compiled ray caster (sim.step_kernel) now, not in the real-time loop's first scan
+        lidar.sense(self.obstacles, np.array([self.spawn]), self.scanner)
         self.state = RobotState(*self.spawn)  # the truth
         self.odom = RobotState(*self.spawn)  # what the wheel encoders make of it
         self._history: deque[tuple[float, float, float, float]] = deque(maxlen=HISTORY)  # (t, x, y, yaw) truth

@@ -1,4 +1,4 @@
-"""The compiled step (sim.step_kernel) against the numpy step it mirrors: the same results, bit for bit."""
+"""The compiled kernels (sim.step_kernel) against the numpy code they mirror: the same results, bit for bit."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from domain.task import Outcome, TaskConfig
+from domain.world import load_world
+from sim import step_kernel
 from sim.kinematics import Realism
 from sim.lidar import LidarModel
 from sim.vec_env import BatchedNavEnv, Randomisation
@@ -74,3 +76,20 @@ def test_compiled_step_equals_numpy_step_inside_obstacles(world, pose):
 ])
 def test_other_models_step_in_numpy(options):
     assert BatchedNavEnv("stage2", 2, **options)._compiled is None
+
+
+@pytest.mark.parametrize("world", ["stage1", "stage2", "stage3", "stage4"])
+def test_compiled_cast_equals_obstacles_cast(world):
+    world = load_world(world)
+    b, rng = world.bounds, np.random.default_rng(0)
+    # inside the arena, in obstacles and out past the walls (where every edge counts), at any heading
+    origins = rng.uniform([b.xmin - 0.5, b.ymin - 0.5], [b.xmax + 0.5, b.ymax + 0.5], (400, 2))
+    yaws = rng.uniform(-np.pi, np.pi, 400)
+    offsets = np.radians(np.arange(0, 360, 0.5))
+    want = world.obstacles.cast(origins, yaws, offsets)
+    have = step_kernel.cast(world.obstacles, origins, yaws, offsets)
+    assert have.dtype == np.float32 and have.shape == (400, 720)
+    np.testing.assert_array_equal(want, have)
+    clear = world.obstacles.clearance(origins)
+    assert (clear < 0).any() and (have[clear < 0] == 0).all()  # origins in an obstacle: blocked
+    assert np.isinf(have).any()  # beams out of the arena's far side hit nothing
