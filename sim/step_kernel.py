@@ -193,14 +193,15 @@ def _cast_all(origins, yaws, beams, inner, every, circles, region, out):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def step(poses, v, w, noise, goals, steps, inner, every, circles, region, beams, picks, params,
+def step(poses, velocity, steps, v, w, noise, goals, inner, every, circles, region, beams, picks, params,
          obs, outcome, reward, terminated, truncated):
-    """One control step of N copies, in place on ``poses`` (N, 3); ``v``, ``w`` (N,) applied velocities,
-    ``noise`` (N, K) float32 standard normals of the cast rays (K = len(beams)) or (N, 0) for none, ``goals``
-    (N, 2), ``steps`` (N,) the episode steps after this one, ``inner``, ``every``, ``circles``, ``region``
-    the world's :func:`geometry`, ``beams`` (K, 2) the rays' :func:`beam_table`, ``picks`` (24,) the observed rays.
-    Fills ``obs`` (N, 26) float32, ``outcome`` int8, ``reward`` float32, ``terminated``, ``truncated`` (N,)
-    (allocated by the caller: arrays made here cost more to hand back than the whole step at one copy)."""
+    """One control step of N copies, in place on the state: ``poses`` (N, 3), ``velocity`` (N, 2) (set to
+    the applied ``v``, ``w`` (N,)) and ``steps`` (N,) (the episode steps, one more). ``noise`` (N, K) float32
+    standard normals of the cast rays (K = len(beams)) or (N, 0) for none, ``goals`` (N, 2), ``inner``,
+    ``every``, ``circles``, ``region`` the world's :func:`geometry`, ``beams`` (K, 2) the rays'
+    :func:`beam_table`, ``picks`` (24,) the observed rays. Fills ``obs`` (N, 26) float32, ``outcome`` int8,
+    ``reward`` float32, ``terminated``, ``truncated`` (N,) (allocated by the caller: arrays made here cost
+    more to hand back than the whole step at one copy); returns how many episodes ended."""
     n, k_beams, last = poses.shape[0], beams.shape[0], obs.shape[1]
     dt, sigma = params[_DT], np.float32(params[_SIGMA])
     range_min, range_max = np.float32(params[_RANGE_MIN]), np.float32(params[_RANGE_MAX])
@@ -208,7 +209,10 @@ def step(poses, v, w, noise, goals, steps, inner, every, circles, region, beams,
     reward_goal, reward_collision = np.float32(params[_REWARD_GOAL]), np.float32(params[_REWARD_COLLISION])
     zero = np.float32(0.0)
     published = np.empty(k_beams, dtype=np.float32)
+    ended = 0
     for i in range(n):
+        steps[i] += 1
+        velocity[i, 0], velocity[i, 1] = v[i], w[i]
         # sim.kinematics.integrate (np.sinc written out as numpy computes it)
         turn = w[i] * dt
         x = turn / _TWO_PI
@@ -254,3 +258,5 @@ def step(poses, v, w, noise, goals, steps, inner, every, circles, region, beams,
         truncated[i] = steps[i] >= params[_MAX_STEPS] and not terminated[i]
         outcome[i] = _SUCCESS if success else _COLLIDED if collision else _TIMEOUT if truncated[i] else RUNNING
         reward[i] = reward_goal if success else reward_collision if collision else zero
+        ended += outcome[i] != RUNNING
+    return ended

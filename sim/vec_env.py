@@ -102,7 +102,8 @@ class BatchedNavEnv:
         self.seed(seed)
 
     def _compiled_step(self):
-        """``step(poses, v, w, lidar noise, goals, steps)`` of :mod:`sim.step_kernel` bound to this env, where
+        """``step(v, w, lidar noise) -> (obs, outcome, reward, terminated, truncated, episodes ended)``: this
+        env's step by :func:`sim.step_kernel.step`, in place on its state, where
         it computes what :meth:`_step_numpy` does: the ideal lidar without dropouts (the paper's simulator),
         the ``beam`` observation, no latency and no randomisation; else None."""
         lidar = self.lidar
@@ -116,11 +117,11 @@ class BatchedNavEnv:
                                          OBS_RANGE_MAX)
         kernel, n = step_kernel.step, self.n_envs
 
-        def step(poses, v, w, noise, goals, steps):
+        def step(v, w, noise):
             out = (np.empty((n, OBS_SIZE), np.float32), np.empty(n, np.int8), np.empty(n, np.float32),
                    np.empty(n, np.bool_), np.empty(n, np.bool_))
-            kernel(poses, v, w, noise, goals, steps, *geometry, params, *out)
-            return out
+            ended = kernel(self._poses, self._velocity, self._steps, v, w, noise, self._goals, *geometry, params, *out)
+            return (*out, ended)
 
         return step
 
@@ -268,17 +269,15 @@ class BatchedNavEnv:
         if motor is not None and self.randomisation is not None:
             motor = motor * self._params[:, 3, None].astype(np.float32)
         v, w = self._drive.apply(self._forward, angular, motor)
-        self._steps += 1
         if self._compiled is not None:
-            obs, outcome, reward, terminated, truncated = self._compiled(self._poses, v, w, noise[:, : self._lidar_width],
-                                                                         self._goals, self._steps)
+            obs, outcome, reward, terminated, truncated, ended = self._compiled(v, w, noise[:, : self._lidar_width])
         else:
             obs, outcome, reward, terminated, truncated = self._step_numpy(v, w, noise)
-        self._velocity[:, 0], self._velocity[:, 1] = v, w
+            ended = outcome.any()
         info = {"final_obs": obs.copy(), "outcome": outcome, "pose": self._poses.copy()}
-        if outcome.any():
-            ended = np.flatnonzero(outcome)
-            obs[ended] = self._start_episodes(ended)
+        if ended:
+            rows = np.flatnonzero(outcome)
+            obs[rows] = self._start_episodes(rows)
         return obs, reward, terminated, truncated, info
 
     def _step_numpy(self, v: np.ndarray, w: np.ndarray, noise: np.ndarray):
@@ -289,6 +288,7 @@ class BatchedNavEnv:
             self._poses = integrate(self._poses, v, w, np.maximum(self.task.dt - latency, 0.0))
         else:
             self._poses = integrate(self._poses, v, w, self.task.dt)
+        self._steps += 1
         poses = self._poses
         lidar_noise = self._lidar_noise(noise[:, : self._lidar_width], slice(None))
         if self.lidar.is_ideal:
@@ -299,6 +299,7 @@ class BatchedNavEnv:
             beam_poses = self._sweep(poses, v, w, latency) if self.lidar.sweep_time > 0 else poses
             published = sense(self._obstacles, beam_poses, self.lidar, OBSERVED_BEAMS, lidar_noise,
                               self._dropout(slice(None)), self._spread)
+        self._velocity[:, 0], self._velocity[:, 1] = v, w
         obs = observe(self._observed(published), poses, self._goals)
         outcome, reward, terminated, truncated = judge(self.task, clear, obs, in_bounds(self.world, poses), self._steps,
                                                        self._nearest_return(published))
