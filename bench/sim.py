@@ -85,6 +85,7 @@ def free_poses(world: World, n: int, rng: np.random.Generator) -> np.ndarray:
 def arena_scans(world: World, n: int, seconds: float, repeats: int) -> float:
     rng = np.random.default_rng(0)
     poses = free_poses(world, n, rng)
+    scan(world, poses, rng)  # loads the compiled ray caster outside the timing
 
     def run(k: int) -> None:
         for _ in range(k):
