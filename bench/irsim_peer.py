@@ -9,6 +9,10 @@ spec on stdin and prints one JSON line, prefixed ``RESULT``:
 * ``actions``: the angular speeds a random action picks from, at ``linear`` m/s;
 * ``seconds``, ``repeats``: as :func:`rate`.
 
+* ``batch``: IR-SIM-X's batch mode instead (``irsim.make(..., batch_size=N)``, its C++ SIMD world of N robots
+  with shared obstacles, ``batch_obstacles``); its lidar has no noise option, so the noise (``noise`` m) is
+  added here, and the observations are built for the whole batch at once.
+
 One environment per process: IR-SIM keeps the world its lidars and collision checks see in module globals
 (``irsim.config.env_param``), which the last environment made overwrites, so environments cannot share a
 process. N independent environments are N such processes; per CPU second they do what one does.
@@ -57,6 +61,9 @@ def rate(run, units: int, seconds: float, repeats: int) -> float:
 def measure(spec: dict) -> dict:
     import irsim
 
+    if spec.get("batch"):
+        return {"rate": measure_batch(spec), "version": getattr(irsim, "__version__", "?")}
+
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "world.yaml"
         path.write_text(yaml.safe_dump(spec["config"]))
@@ -80,6 +87,37 @@ def measure(spec: dict) -> dict:
 
     steps = rate(run, robots, spec["seconds"], spec["repeats"])
     return {"rate": steps, "version": getattr(irsim, "__version__", "?")}
+
+
+def measure_batch(spec: dict) -> float:
+    import irsim
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "world.yaml"
+        path.write_text(yaml.safe_dump(spec["config"]))
+        env = irsim.make(str(path), batch_size=spec["robots"])
+    for obstacle in spec["batch_obstacles"]:
+        env.add_obstacle(obstacle)
+    n, rng = spec["robots"], np.random.default_rng(0)
+    actions, sigma = np.asarray(spec["actions"], dtype=np.float32), np.float32(spec["noise"])
+    goal, picks = np.asarray(spec["goal"]), np.asarray(spec["picks"], dtype=int)
+    observe, range_max = spec["observe"], spec["range_max"]
+    command = np.zeros((n, 3), dtype=np.float32)  # (v, v_y, w) per robot
+    command[:, 0] = spec["linear"]
+
+    def run(k: int) -> None:
+        for _ in range(k):
+            command[:, 2] = actions[rng.integers(0, len(actions), n)]
+            env.step(command)
+            ranges = env.get_lidar_scan()
+            ranges += sigma * rng.standard_normal(ranges.shape, dtype=np.float32)
+            if observe:
+                x, y, yaw = env.get_robot_state()[:, :, 0].T
+                dx, dy = goal[0] - x, goal[1] - y
+                heading = (np.arctan2(dy, dx) - yaw + np.pi) % (2 * np.pi) - np.pi
+                np.column_stack([np.minimum(ranges[:, picks], range_max), heading, np.hypot(dx, dy)]).astype(np.float32)
+
+    return rate(run, n, spec["seconds"], spec["repeats"])
 
 
 if __name__ == "__main__":

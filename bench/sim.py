@@ -4,9 +4,10 @@ Agent step = one control step of one copy: motion, the 24-beam observation with 
 and auto-reset (arena's ``BatchedNavEnv``, N copies in one batch, with its compiled step, and with its numpy
 step for reference), or motion, lidar and the same 26-float observation built from the robot's scan (IR-SIM
 2.7.5 and IR-SIM-X 1.1.4, IR-SIM's fork with C++ lidar, collision and kinematics; headless). Each peer runs
-two ways: N independent single-robot environments (its best case: a world's cost per robot grows with its
+two ways: N independent single-robot environments (IR-SIM's best case: a world's cost per robot grows with its
 robots; IR-SIM keeps its world in module globals, so each environment needs a process of its own, and N
-of them do per CPU second what one does) and one world of N non-interacting robots. Full scan = 360 noisy
+of them do per CPU second what one does) and one world of N non-interacting robots; IR-SIM-X also in its
+batch mode (a C++ SIMD world of N robots, shared obstacles, noise added in numpy). Full scan = 360 noisy
 beams from one pose (arena: ``sim.lidar.scan`` of N poses at once; the peers: robot-steps of a single-robot
 environment with a 360-beam lidar). World: stage2 (3.7 m square with four cylinders), rebuilt as an IR-SIM
 world with the same walls and cylinders and a diff-drive robot of radius 0.105 m. Rates are per CPU second of the process
@@ -16,7 +17,7 @@ as IR-SIM, so it runs from a virtual environment of its own, made on first use u
 ``~/.cache/arena-bench`` (a few minutes: it compiles its C++ core).
 
 Targets: >= 50x IR-SIM (independent environments) at N = 1, >= 500x at N = 256, ahead of IR-SIM-X (its
-faster way) at every N, all per agent step; >= 200,000 agent steps/s at N = 256.
+fastest way) at every N, all per agent step; >= 200,000 agent steps/s at N = 256.
 
     .venv/bin/python bench/sim.py [--repeats 5] [--sizes 1 64 256] [--seconds 1.0]
 """
@@ -131,12 +132,36 @@ def irsimx_python() -> Path:
     return python
 
 
-def peer(python: Path, world: World, robots: int, beams: int, seconds: float) -> dict:
+def batch_config(world: World, beams: int) -> tuple[dict, list[dict]]:
+    """``world`` for IR-SIM-X's batch mode: its YAML's content (one robot, repeated by the batch) and its
+    obstacles as the batch world takes them."""
+    b, margin = world.bounds, 0.3
+    s = world.spawn
+    config = {"world": {"width": b.xmax - b.xmin + 2 * margin, "height": b.ymax - b.ymin + 2 * margin,
+                        "offset": [b.xmin - margin, b.ymin - margin], "step_time": TaskConfig.paper().dt},
+              "robot": {"kinematics": {"name": "diff"}, "shape": {"name": "circle", "radius": ROBOT_RADIUS},
+                        "state": [s.x, s.y, s.yaw], "vel_max": [0.22, 0.0, 2.84], "vel_min": [-0.22, 0.0, -2.84],
+                        "sensors": [{"name": "lidar2d", "range_max": LDS01.range_max, "number": beams,
+                                     "angle_range": 2 * math.pi}]}}
+    if any(w.yaw_deg for w in world.walls):
+        raise ValueError("the batch world's rectangles are axis-aligned")
+    obstacles = ([{"type": "rect", "x": w.center[0], "y": w.center[1], "half_w": w.size[0] / 2,
+                   "half_h": w.size[1] / 2} for w in world.walls]
+                 + [{"type": "circle", "x": c.center[0], "y": c.center[1], "radius": c.radius} for c in world.cylinders])
+    return config, obstacles
+
+
+def peer(python: Path, world: World, robots: int, beams: int, seconds: float, batch: bool = False) -> dict:
     """A peer's robot-steps per CPU second of its own process, running one world of ``robots`` robots
-    (1: one of N independent environments, which need a process each) with ``beams``-beam lidars,
-    building each robot's observation when ``beams`` is the observation's."""
+    (1: one of N independent environments, which need a process each), or IR-SIM-X's batch of ``robots``
+    (``batch``), with ``beams``-beam lidars, building each robot's observation when ``beams`` is the
+    observation's."""
     observe = beams == len(OBSERVED_BEAMS)
-    spec = {"config": irsim_config(world, robots, beams),
+    extra = {}
+    if batch:
+        config, obstacles = batch_config(world, beams)
+        extra = {"batch": True, "robots": robots, "batch_obstacles": obstacles, "noise": LDS01.noise_sigma}
+    spec = {**extra, "config": config if batch else irsim_config(world, robots, beams),
             "observe": observe, "actions": ACTIONS.tolist(), "linear": TaskConfig.paper().linear_speed,
             "goal": list(world.evaluation_goals[0]), "range_max": LDS01.range_max,
             "picks": np.linspace(0, beams, len(OBSERVED_BEAMS), endpoint=False).astype(int).tolist(),
@@ -162,7 +187,7 @@ def main() -> None:
     for n in args.sizes:
         ours = arena_steps(world, n, args.seconds, args.repeats)
         numpy_step = arena_steps(world, n, args.seconds, args.repeats, compiled=False)
-        theirs = {}  # (peer, "independent" | "one world") -> robot-steps/s
+        theirs = {}  # (peer, way) -> robot-steps/s; None where a way does not apply (batch at N = 1)
         for name, python in peers.items():
             alone = peer(python, world, 1, beams, args.seconds)  # measured again at each N: its spread shows
             versions[name] = alone["version"]
@@ -170,25 +195,24 @@ def main() -> None:
             # at N = 1 both ways are one environment of one robot: measured once
             theirs[name, "one world"] = alone["rate"] if n == 1 else peer(python, world, n, beams,
                                                                           args.seconds)["rate"]
+        theirs["IR-SIM-X", "batch"] = None if n == 1 else peer(peers["IR-SIM-X"], world, n, beams, args.seconds,
+                                                               batch=True)["rate"]
         results[n] = (ours, theirs)
-        cells = [n, f"{ours:,.0f}", f"{numpy_step:,.0f}"]
-        for value in theirs.values():
-            cells += [f"{value:,.0f}", f"{ours / value:,.0f}x"]
-        steps_rows.append(cells)
+        steps_rows.append([n, f"{ours:,.0f}", f"{numpy_step:,.0f}", *ratio_cells(ours, theirs.values())])
         print(f"N={n}: agent steps/s arena {ours:,.0f} (numpy step {numpy_step:,.0f}); "
-              + "; ".join(f"{p} {how} {v:,.0f} ({ours / v:,.0f}x)" for (p, how), v in theirs.items()), flush=True)
+              + "; ".join(f"{p} {how} {v:,.0f} ({ours / v:,.0f}x)" for (p, how), v in theirs.items() if v),
+              flush=True)
         ours_scan = arena_scans(world, n, args.seconds, args.repeats)
-        cells = [n, f"{ours_scan:,.0f}"]
-        for python in peers.values():
-            value = peer(python, world, 1, LDS01.n_beams, args.seconds)["rate"]
-            cells += [f"{value:,.0f}", f"{ours_scan / value:,.0f}x"]
-        scan_rows.append(cells)
-        print(f"N={n}: 360-beam scans/s arena {ours_scan:,.0f}; " + ", ".join(cells[2:]), flush=True)
+        scans = [peer(python, world, 1, LDS01.n_beams, args.seconds)["rate"] for python in peers.values()]
+        scans.append(None if n == 1 else peer(peers["IR-SIM-X"], world, n, LDS01.n_beams, args.seconds,
+                                              batch=True)["rate"])
+        scan_rows.append([n, f"{ours_scan:,.0f}", *ratio_cells(ours_scan, scans)])
+        print(f"N={n}: 360-beam scans/s arena {ours_scan:,.0f}; " + ", ".join(scan_rows[-1][2:]), flush=True)
     verdicts = verdict_lines(results)
     print("\n".join(verdicts))
     sizes = " ".join(str(n) for n in args.sizes)
     command = f".venv/bin/python bench/sim.py --repeats {args.repeats} --sizes {sizes} --seconds {args.seconds}"
-    peer_heads = [f"{p} {how}" for p in peers for how in ("independent", "one world")]
+    peer_heads = [f"{p} {how}" for p in peers for how in ("independent", "one world")] + ["IR-SIM-X batch"]
     body = "\n\n".join([
         "## Simulator (`sim/vec_env.py`, `sim/step_kernel.py`, `sim/lidar.py`) vs IR-SIM and IR-SIM-X",
         f"Command: `{command}`, started at a load average (1 min) of {load:.1f} on {os.cpu_count()} cores. "
@@ -203,16 +227,27 @@ def main() -> None:
         "robot's 26-float observation from its scan, two ways: N *independent* single-robot environments "
         "(their best case; IR-SIM keeps its world in module globals, so each needs a process of its own, "
         "and N of them do per CPU second what one does: one is measured, again at each N) and *one world* "
-        "of N unobstructed diff-drive robots (at N = 1 the same thing, measured once). Ratios: arena's "
-        "compiled step over each.",
+        "of N unobstructed diff-drive robots (at N = 1 the same thing, measured once); and IR-SIM-X's "
+        "*batch* mode (`irsim.make(..., batch_size=N)`, its C++ SIMD world of N robots with shared "
+        "obstacles, N > 1), whose lidar has no noise option: the same noise is added in numpy and the "
+        "observations are built for the whole batch at once. Ratios: arena's compiled step over each.",
         table(["N", "arena", "arena numpy step"] + [h for head in peer_heads for h in (head, "ratio")], steps_rows),
         "*Scans/s*: one full 360-beam noisy scan; arena: `sim.lidar.scan` of N poses at once; peers: "
-        "robot-steps of a single-robot environment (as above: N independent ones) with a 360-beam lidar, no "
-        "observation built.",
-        table(["N", "arena"] + [h for p in peers for h in (f"{p} independent", "ratio")], scan_rows),
+        "robot-steps of a single-robot environment (as above: N independent ones) and of IR-SIM-X's batch "
+        "of N, with a 360-beam lidar, no observation built.",
+        table(["N", "arena"] + [h for head in [f"{p} independent" for p in peers] + ["IR-SIM-X batch"]
+                                for h in (head, "ratio")], scan_rows),
         "Targets (agent steps, computed from the rows above):\n\n" + "\n".join(f"- {v}" for v in verdicts),
     ])
     write_section("sim", body)
+
+
+def ratio_cells(ours: float, theirs) -> list[str]:
+    """``rate, ratio`` table cells for each peer's rate (``—`` where a way does not apply)."""
+    cells = []
+    for value in theirs:
+        cells += ["—", "—"] if value is None else [f"{value:,.0f}", f"{ours / value:,.0f}x"]
+    return cells
 
 
 def verdict_lines(results: dict) -> list[str]:
@@ -234,9 +269,9 @@ def verdict_lines(results: dict) -> list[str]:
     if 256 in results:
         ours = results[256][0]
         lines.append(f"N = 256: {ours:,.0f} agent steps/s (target >= {TARGET_STEPS:,}: {met(ours >= TARGET_STEPS)}).")
-    ahead = {n: ours / max(theirs["IR-SIM-X", how] for how in ("independent", "one world"))
+    ahead = {n: ours / max(v for (p, _), v in theirs.items() if p == "IR-SIM-X" and v)
              for n, (ours, theirs) in results.items()}
-    lines.append("Ahead of IR-SIM-X (its faster way) at every N: "
+    lines.append("Ahead of IR-SIM-X (its fastest way at each N) at every N: "
                  + ", ".join(f"N = {n}: {r:,.1f}x" for n, r in ahead.items())
                  + f" ({met(all(r > 1 for r in ahead.values()))}).")
     return lines

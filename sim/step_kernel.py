@@ -193,6 +193,46 @@ def _cast_all(origins, yaws, beams, inner, every, circles, region, out):
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _observe(published, noise, i, goals, px, py, yaw, picks, params, obs):
+    """Copy i's published ranges from its exact ones (``published``, in place: LidarModel._measure_ideal)
+    and its observation into ``obs[i]`` (domain.scan.observation_ranges ``beam``, domain.task.observe);
+    returns the smallest published range."""
+    sigma = np.float32(params[_SIGMA])
+    range_min, range_max = np.float32(params[_RANGE_MIN]), np.float32(params[_RANGE_MAX])
+    obs_max, zero, last = np.float32(params[_OBS_MAX]), np.float32(0.0), obs.shape[1]
+    nearest = _F32_INF
+    for k in range(published.shape[0]):
+        d = published[k]
+        r = d
+        if noise.shape[1] and sigma != 0:
+            r = (sigma * noise[i, k] if d <= range_max else zero) + d
+        r = r if r >= zero else zero
+        r = r if r <= range_max else range_max
+        published[k] = r
+        nearest = min(nearest, r)
+    for b in range(picks.shape[0]):
+        r = published[picks[b]]
+        ok = np.isfinite(r) and r > 0 and r >= range_min and r <= range_max
+        r = r if ok else obs_max
+        obs[i, b] = min(max(r, zero), obs_max)
+    dx, dy = goals[i, 0] - px, goals[i, 1] - py
+    obs[i, last - 2] = _wrap(math.atan2(dy, dx) - yaw)
+    obs[i, last - 1] = math.hypot(dx, dy)
+    return nearest
+
+
+@numba.njit(cache=True, error_model="numpy")
+def observe_starts(distances, noise, poses, goals, picks, params, obs):
+    """First observations ``obs`` (n, 26) float32 of episodes starting at ``poses`` (n, 3) aiming at
+    ``goals`` (n, 2), from the exact ranges ``distances`` (n, K) float32 of their rays and ``noise`` as
+    :func:`step` takes it."""
+    published = np.empty(distances.shape[1], dtype=np.float32)
+    for i in range(poses.shape[0]):
+        published[:] = distances[i]
+        _observe(published, noise, i, goals, poses[i, 0], poses[i, 1], poses[i, 2], picks, params, obs)
+
+
+@numba.njit(cache=True, error_model="numpy")
 def step(poses, velocity, steps, v, w, noise, goals, inner, every, circles, region, beams, picks, params,
          obs, outcome, reward, terminated, truncated):
     """One control step of N copies, in place on the state: ``poses`` (N, 3), ``velocity`` (N, 2) (set to
@@ -203,9 +243,7 @@ def step(poses, velocity, steps, v, w, noise, goals, inner, every, circles, regi
     ``reward`` float32, ``terminated``, ``truncated`` (N,) (allocated by the caller: arrays made here cost
     more to hand back than the whole step at one copy); returns how many episodes ended."""
     n, k_beams, last = poses.shape[0], beams.shape[0], obs.shape[1]
-    dt, sigma = params[_DT], np.float32(params[_SIGMA])
-    range_min, range_max = np.float32(params[_RANGE_MIN]), np.float32(params[_RANGE_MAX])
-    obs_max, goal_radius = np.float32(params[_OBS_MAX]), np.float32(params[_GOAL_RADIUS])
+    dt, goal_radius = params[_DT], np.float32(params[_GOAL_RADIUS])
     reward_goal, reward_collision = np.float32(params[_REWARD_GOAL]), np.float32(params[_REWARD_COLLISION])
     zero = np.float32(0.0)
     published = np.empty(k_beams, dtype=np.float32)
@@ -230,26 +268,7 @@ def step(poses, velocity, steps, v, w, noise, goals, inner, every, circles, regi
             published[:] = zero
         else:
             _cast(px, py, yaw, edges, circles, beams, published)
-        # LidarModel._measure_ideal
-        nearest = _F32_INF
-        for k in range(k_beams):
-            d = published[k]
-            r = d
-            if noise.shape[1] and sigma != 0:
-                r = (sigma * noise[i, k] if d <= range_max else zero) + d
-            r = r if r >= zero else zero
-            r = r if r <= range_max else range_max
-            published[k] = r
-            nearest = min(nearest, r)
-        # domain.scan.observation_ranges ("beam") and domain.task.observe
-        for b in range(picks.shape[0]):
-            r = published[picks[b]]
-            ok = np.isfinite(r) and r > 0 and r >= range_min and r <= range_max
-            r = r if ok else obs_max
-            obs[i, b] = min(max(r, zero), obs_max)
-        dx, dy = goals[i, 0] - px, goals[i, 1] - py
-        obs[i, last - 2] = _wrap(math.atan2(dy, dx) - yaw)
-        obs[i, last - 1] = math.hypot(dx, dy)
+        nearest = _observe(published, noise, i, goals, px, py, yaw, picks, params, obs)
         # domain.task.in_bounds and judge
         inside = params[_XMIN] <= px <= params[_XMAX] and params[_YMIN] <= py <= params[_YMAX]
         collision = min(clear, np.float64(nearest)) < params[_COLLISION] or not inside

@@ -101,29 +101,15 @@ class BatchedNavEnv:
         self._compiled = self._compiled_step() if compiled else None
         self.seed(seed)
 
-    def _compiled_step(self):
-        """``step(v, w, lidar noise) -> (obs, outcome, reward, terminated, truncated, episodes ended)``: this
-        env's step by :func:`sim.step_kernel.step`, in place on its state, where
-        it computes what :meth:`_step_numpy` does: the ideal lidar without dropouts (the paper's simulator),
-        the ``beam`` observation, no latency and no randomisation; else None."""
+    def _compiled_step(self) -> _CompiledStep | None:
+        """This env's step by :mod:`sim.step_kernel` where it computes what :meth:`_step_numpy` does: the
+        ideal lidar without dropouts (the paper's simulator), the ``beam`` observation, no latency and no
+        randomisation; else None."""
         lidar = self.lidar
         if not (lidar.is_ideal and lidar.dropout == 0 and self.randomisation is None and self.observation == "beam"
                 and self.realism.latency == 0):
             return None
-        rays = self._rays
-        geometry = (*step_kernel.geometry(self._obstacles), step_kernel.beam_table(rays),
-                    beam_indices(len(rays), float(rays[0]), float(rays[1] - rays[0])))
-        params = step_kernel.step_params(self.task, self.world, lidar.noise_sigma, lidar.range_min, lidar.range_max,
-                                         OBS_RANGE_MAX)
-        kernel, n = step_kernel.step, self.n_envs
-
-        def step(v, w, noise):
-            out = (np.empty((n, OBS_SIZE), np.float32), np.empty(n, np.int8), np.empty(n, np.float32),
-                   np.empty(n, np.bool_), np.empty(n, np.bool_))
-            ended = kernel(self._poses, self._velocity, self._steps, v, w, noise, self._goals, *geometry, params, *out)
-            return (*out, ended)
-
-        return step
+        return _CompiledStep(self)
 
     # ----- seeding and episodes
 
@@ -195,6 +181,8 @@ class BatchedNavEnv:
                 distances = np.broadcast_to(self._spawn_distances, (n, len(self._rays)))
             else:
                 distances = step_kernel.cast(self._obstacles, starts[:, :2], starts[:, 2], self._rays)
+            if self._compiled is not None:
+                return self._compiled.observe_starts(distances, noise, starts, targets)
             published = self.lidar.measure(distances, self._lidar_noise(noise, rows))
         else:  # at rest: every beam from the start pose
             published = sense(self._obstacles, starts, self.lidar, OBSERVED_BEAMS, self._lidar_noise(noise, rows),
@@ -346,6 +334,35 @@ class BatchedNavEnv:
     def episode_steps(self) -> np.ndarray:
         """Steps taken in each copy's current episode (N,)."""
         return self._steps.copy()
+
+
+class _CompiledStep:
+    """A :class:`BatchedNavEnv`'s step by :func:`sim.step_kernel.step`, in place on its state, and its
+    episodes' first observations by :func:`sim.step_kernel.observe_starts`."""
+
+    def __init__(self, env: BatchedNavEnv):
+        rays, lidar = env._rays, env.lidar
+        self.env, self.n = env, env.n_envs
+        self.geometry = (*step_kernel.geometry(env._obstacles), step_kernel.beam_table(rays))
+        self.picks = beam_indices(len(rays), float(rays[0]), float(rays[1] - rays[0]))
+        self.params = step_kernel.step_params(env.task, env.world, lidar.noise_sigma, lidar.range_min,
+                                              lidar.range_max, OBS_RANGE_MAX)
+
+    def __call__(self, v: np.ndarray, w: np.ndarray, noise: np.ndarray) -> tuple:
+        """``(obs, outcome, reward, terminated, truncated, episodes ended)`` of a step with applied (v, w)
+        and lidar noise (N, rays)."""
+        env, n = self.env, self.n
+        out = (np.empty((n, OBS_SIZE), np.float32), np.empty(n, np.int8), np.empty(n, np.float32),
+               np.empty(n, np.bool_), np.empty(n, np.bool_))
+        ended = step_kernel.step(env._poses, env._velocity, env._steps, v, w, noise, env._goals, *self.geometry,
+                                 self.picks, self.params, *out)
+        return (*out, ended)
+
+    def observe_starts(self, distances: np.ndarray, noise: np.ndarray, poses: np.ndarray,
+                       goals: np.ndarray) -> np.ndarray:
+        obs = np.empty((len(poses), OBS_SIZE), np.float32)
+        step_kernel.observe_starts(np.ascontiguousarray(distances), noise, poses, goals, self.picks, self.params, obs)
+        return obs
 
 
 class _BlockNoise:
