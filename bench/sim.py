@@ -4,17 +4,17 @@ Agent step = one control step of one copy: motion, the 24-beam observation with 
 and auto-reset (arena's ``BatchedNavEnv``, N copies in one batch, with its compiled step, and with its numpy
 step for reference), or motion, lidar and the same 26-float observation built from the robot's scan (IR-SIM
 2.7.5 and IR-SIM-X 1.1.4, IR-SIM's fork with C++ lidar, collision and kinematics; headless). Each peer runs
-two ways: N independent single-robot environments (IR-SIM's best case: a world's cost per robot grows with its
-robots; IR-SIM keeps its world in module globals, so each environment needs a process of its own, and N
+two ways: N independent single-robot environments (IR-SIM's best case: a world's cost per robot grows with
+its robots; IR-SIM keeps its world in module globals, so each environment needs a process of its own, and N
 of them do per CPU second what one does) and one world of N non-interacting robots; IR-SIM-X also in its
 batch mode (a C++ SIMD world of N robots, shared obstacles, noise added in numpy). Full scan = 360 noisy
 beams from one pose (arena: ``sim.lidar.scan`` of N poses at once; the peers: robot-steps of a single-robot
-environment with a 360-beam lidar). World: stage2 (3.7 m square with four cylinders), rebuilt as an IR-SIM
-world with the same walls and cylinders and a diff-drive robot of radius 0.105 m. Rates are per CPU second of the process
-that does the work (the peers run as their own processes, bench/irsim_peer.py), medians of several
-repeats; ratios are against peers measured in the same run. IR-SIM-X installs the same ``irsim`` package
-as IR-SIM, so it runs from a virtual environment of its own, made on first use under
-``~/.cache/arena-bench`` (a few minutes: it compiles its C++ core).
+environment, or of IR-SIM-X's batch, with a 360-beam lidar). World: stage2 (3.7 m square with four
+cylinders), rebuilt as an IR-SIM world with the same walls and cylinders and a diff-drive robot of radius
+0.105 m. Rates are per CPU second of the process that does the work (the peers run as their own processes,
+bench/irsim_peer.py), medians of several repeats; ratios are against peers measured in the same run.
+IR-SIM-X installs the same ``irsim`` package as IR-SIM, so it runs from a virtual environment of its own,
+made on first use under ``~/.cache/arena-bench`` (a few minutes: it compiles its C++ core).
 
 Targets: >= 50x IR-SIM (independent environments) at N = 1, >= 500x at N = 256, ahead of IR-SIM-X (its
 fastest way) at every N, all per agent step; >= 200,000 agent steps/s at N = 256.
