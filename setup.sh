@@ -19,6 +19,8 @@ echo "==> installing torch (CPU build where available)"
 $PIP install --quiet "torch==2.13.0"
 echo "==> installing arena and its test and benchmark tools"
 $PIP install --quiet -e '.[test,bench]'
+echo "==> compiling the simulator's kernels (numba; cached in sim/__pycache__)"
+.venv/bin/python -c "from sim.step_kernel import warm_up; warm_up()"
 
 # Headless Chromium for the dashboard's browser tests (Playwright drives the system browser).
 if [ -z "${ARENA_NO_BROWSER:-}" ] && ! command -v chromium >/dev/null; then

@@ -27,7 +27,7 @@ import numpy as np
 
 from domain.geometry import Obstacles
 from domain.task import RUNNING, Outcome, TaskConfig
-from domain.world import World
+from domain.world import World, load_world
 
 _TWO_PI = 2 * np.pi
 _F32_INF = np.float32(np.inf)
@@ -279,3 +279,17 @@ def step(poses, velocity, steps, v, w, noise, goals, inner, every, circles, regi
         reward[i] = reward_goal if success else reward_collision if collision else zero
         ended += outcome[i] != RUNNING
     return ended
+
+
+def warm_up() -> None:
+    """Compile (or load) the kernels for every argument type the simulator passes them: the first call of
+    each otherwise compiles for seconds, which a real-time loop (the virtual robot) cannot wait. Once per
+    machine; setup.sh runs it."""
+    from sim.lidar import LidarModel, scan
+    from sim.vec_env import BatchedNavEnv
+
+    for n in (1, 2):  # one copy's noise rows are contiguous, several copies' strided
+        env = BatchedNavEnv("stage2", n)
+        env.reset()
+        env.step(np.zeros(n, dtype=np.int64))
+    scan(load_world("stage2"), np.zeros(3), np.random.default_rng(0), LidarModel.realistic())

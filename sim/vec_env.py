@@ -311,7 +311,7 @@ class BatchedNavEnv:
         actions = np.asarray(actions)
         if actions.shape != (self.n_envs,) or actions.dtype.kind not in "iu":
             raise ValueError(f"expected {self.n_envs} integer actions, got shape {actions.shape} {actions.dtype}")
-        if actions.dtype.kind == "u" or actions.min() >= 0:
+        if actions.dtype.kind == "u" or np.minimum.reduce(actions) >= 0:  # the ufunc: cheaper than .min()
             try:
                 return self._angular[actions]
             except IndexError:
