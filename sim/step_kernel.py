@@ -1,19 +1,20 @@
 """The simulator's hot paths compiled with numba: :func:`cast`, the ray casting of every simulated scan
-(:func:`sim.lidar.sense`), and :func:`step`, the paper's simulator step (motion, clearance, the observed
-beams, the ideal lidar's noise, the observation and the task's judgement of every copy in one call).
+(:func:`sim.lidar.sense`), :func:`step`, the paper's simulator step (motion, clearance, the observed beams,
+the ideal lidar's noise, the observation and the task's judgement of every copy in one call), and
+:func:`observe_starts`, the first observations of the episodes an auto-reset begins.
 
 Why: at one copy, :meth:`sim.vec_env.BatchedNavEnv.step` in numpy is some eighty array calls of a few
-microseconds each, whatever the work; this kernel does the same arithmetic in one call, so one copy steps
-several times faster (and a large batch no slower). It mirrors, operation for operation and in the same
+microseconds each, whatever the work; these kernels do the same arithmetic in one call, so one copy steps
+about fifteen times faster and 256 copies about twice as fast. They mirror, operation for operation and in the same
 precision, :func:`sim.kinematics.integrate`, :meth:`domain.geometry.Obstacles.sense`,
 :meth:`sim.lidar.LidarModel.measure` (the ideal model), :func:`domain.scan.observation_ranges` (``beam``),
-:func:`domain.task.observe`, :func:`domain.task.in_bounds` and :func:`domain.task.judge`, so its results are
+:func:`domain.task.observe`, :func:`domain.task.in_bounds` and :func:`domain.task.judge`, so their results are
 those of the numpy path bit for bit, as :func:`cast` gives :meth:`Obstacles.cast`'s numbers
 (``tests/test_sim_step_kernel.py`` holds both to that). Those functions stay the definition; a change to
 them is a change here.
 
 Compiled once per machine (``cache=True``: the machine code is kept beside this file, or under
-``NUMBA_CACHE_DIR``).
+``NUMBA_CACHE_DIR``; :func:`warm_up`, which setup.sh runs, compiles every specialisation up front).
 """
 
 from __future__ import annotations
