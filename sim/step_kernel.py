@@ -5,11 +5,11 @@ the ideal lidar's noise, the observation and the task's judgement of every copy 
 
 Why: at one copy, :meth:`sim.vec_env.BatchedNavEnv.step` in numpy is some eighty array calls of a few
 microseconds each, whatever the work; these kernels do the same arithmetic in one call, so one copy steps
-about fifteen times faster and 256 copies about twice as fast. They mirror, operation for operation and in the same
-precision, :func:`sim.kinematics.integrate`, :meth:`domain.geometry.Obstacles.sense`,
+about fifteen times faster and 256 copies about twice as fast. They mirror, operation for operation and in
+the same precision, :func:`sim.kinematics.integrate`, :meth:`domain.geometry.Obstacles.sense`,
 :meth:`sim.lidar.LidarModel.measure` (the ideal model), :func:`domain.scan.observation_ranges` (``beam``),
-:func:`domain.task.observe`, :func:`domain.task.in_bounds` and :func:`domain.task.judge`, so their results are
-those of the numpy path bit for bit, as :func:`cast` gives :meth:`Obstacles.cast`'s numbers
+:func:`domain.task.observe`, :func:`domain.task.in_bounds` and :func:`domain.task.judge`, so their results
+are those of the numpy path bit for bit, as :func:`cast` gives :meth:`Obstacles.cast`'s numbers
 (``tests/test_sim_step_kernel.py`` holds both to that). Those functions stay the definition; a change to
 them is a change here.
 
