@@ -246,8 +246,13 @@ def ratio_cells(ours: float, theirs) -> list[str]:
     """``rate, ratio`` table cells for each peer's rate (``—`` where a way does not apply)."""
     cells = []
     for value in theirs:
-        cells += ["—", "—"] if value is None else [f"{value:,.0f}", f"{ours / value:,.0f}x"]
+        cells += ["—", "—"] if value is None else [f"{value:,.0f}", ratio_text(ours / value)]
     return cells
+
+
+def ratio_text(ratio: float) -> str:
+    """A ratio with a decimal under 10x (1.3x, not 1x)."""
+    return f"{ratio:,.1f}x" if ratio < 10 else f"{ratio:,.0f}x"
 
 
 def verdict_lines(results: dict) -> list[str]:
