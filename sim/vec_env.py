@@ -12,9 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from domain.scan import OBSERVED_BEAMS, REDUCTIONS, observation_ranges, valid_returns
-from domain.task import TaskConfig, in_bounds, judge, observe
+from domain.scan import OBS_RANGE_MAX, OBSERVED_BEAMS, REDUCTIONS, beam_indices, observation_ranges, valid_returns
+from domain.task import OBS_SIZE, TaskConfig, in_bounds, judge, observe
 from domain.world import World, load_world
+from sim import step_kernel
 from sim.goals import MIN_GOAL_DISTANCE, GoalSampler
 from sim.kinematics import Drive, Realism, integrate
 from sim.lidar import LDS01, LidarModel, sense, sweep_poses
@@ -40,7 +41,9 @@ START_CLEARANCE = 0.2  # m: jittered evaluation starts keep this clearance (a co
 
 
 class BatchedNavEnv:
-    """``reset() -> obs (N, 26)``; ``step(actions (N,)) -> obs, reward, terminated, truncated, info``."""
+    """``reset() -> obs (N, 26)``; ``step(actions (N,)) -> obs, reward, terminated, truncated, info``.
+    ``compiled``: step with :mod:`sim.step_kernel` where it applies (the same results, several times faster
+    at few copies); False steps in numpy, the reference the kernel is tested against."""
 
     def __init__(
         self,
@@ -55,6 +58,7 @@ class BatchedNavEnv:
         randomisation: Randomisation | None = None,
         random_starts: bool = False,
         observation: str = "beam",
+        compiled: bool = True,
     ):
         if not (isinstance(n_envs, (int, np.integer)) and n_envs >= 1):
             raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
@@ -78,6 +82,7 @@ class BatchedNavEnv:
         self._rays = (self._offsets[:, None] + spread[None, :]).reshape(-1)  # every cast ray's angle, in order
         self._lags = lidar.beam_lags(OBSERVED_BEAMS)
         self._angular = np.asarray(self.task.actions)
+        self._forward = np.full(self.n_envs, self.task.linear_speed)  # every step's commanded v
         self.random_starts = random_starts
         self._sampler = GoalSampler(self.world, min_start_distance=0.0 if random_starts else MIN_GOAL_DISTANCE)
         self._drive = Drive(self.n_envs, self.realism, self.task.dt)
@@ -92,8 +97,19 @@ class BatchedNavEnv:
         self._pinned_goals: np.ndarray | None = None
         self._jittered = eval_mode and max(self.jitter) > 0
         s = self.world.spawn
-        self._spawn_distances = self._obstacles.cast([[s.x, s.y]], [s.yaw], self._rays)[0]
+        self._spawn_distances = step_kernel.cast(self._obstacles, [[s.x, s.y]], [s.yaw], self._rays)[0]
+        self._compiled = self._compiled_step() if compiled else None
         self.seed(seed)
+
+    def _compiled_step(self) -> _CompiledStep | None:
+        """This env's step by :mod:`sim.step_kernel` where it computes what :meth:`_step_numpy` does: the
+        ideal lidar without dropouts (the paper's simulator), the ``beam`` observation, no latency and no
+        randomisation; else None."""
+        lidar = self.lidar
+        if not (lidar.is_ideal and lidar.dropout == 0 and self.randomisation is None and self.observation == "beam"
+                and self.realism.latency == 0):
+            return None
+        return _CompiledStep(self)
 
     # ----- seeding and episodes
 
@@ -164,7 +180,9 @@ class BatchedNavEnv:
             if poses is None and not self._jittered and not self.random_starts:  # every start is the spawn
                 distances = np.broadcast_to(self._spawn_distances, (n, len(self._rays)))
             else:
-                distances = self._obstacles.cast(starts[:, :2], starts[:, 2], self._rays)
+                distances = step_kernel.cast(self._obstacles, starts[:, :2], starts[:, 2], self._rays)
+            if self._compiled is not None:
+                return self._compiled.observe_starts(distances, noise, starts, targets)
             published = self.lidar.measure(distances, self._lidar_noise(noise, rows))
         else:  # at rest: every beam from the start pose
             published = sense(self._obstacles, starts, self.lidar, OBSERVED_BEAMS, self._lidar_noise(noise, rows),
@@ -233,13 +251,25 @@ class BatchedNavEnv:
         ``info``: ``final_obs`` (N, 26) the observations this step produced (before any auto-reset),
         ``outcome`` (N,) int8 (``RUNNING`` or an :attr:`domain.task.Outcome.code`), ``pose`` (N, 3) where the step
         left each robot."""
-        actions = self._check_actions(actions)
+        angular = self._angular_speeds(actions)
         noise = self._step_noise.next()
         motor = noise[:, self._lidar_width :] if self.realism.motor_noise else None
         if motor is not None and self.randomisation is not None:
             motor = motor * self._params[:, 3, None].astype(np.float32)
-        v, w = self._drive.apply(self.task.linear_speed, self._angular[actions], motor)
-        v = np.broadcast_to(v, (self.n_envs,))
+        v, w = self._drive.apply(self._forward, angular, motor)
+        if self._compiled is not None:
+            obs, outcome, reward, terminated, truncated, ended = self._compiled(v, w, noise[:, : self._lidar_width])
+        else:
+            obs, outcome, reward, terminated, truncated = self._step_numpy(v, w, noise)
+            ended = outcome.any()
+        info = {"final_obs": obs.copy(), "outcome": outcome, "pose": self._poses.copy()}
+        if ended:
+            rows = np.flatnonzero(outcome)
+            obs[rows] = self._start_episodes(rows)
+        return obs, reward, terminated, truncated, info
+
+    def _step_numpy(self, v: np.ndarray, w: np.ndarray, noise: np.ndarray):
+        """Motion, sensing and judgement of a step in numpy (every model, every observation)."""
         latency = self._params[:, 0]
         if self.realism.latency or self.randomisation is not None:  # the previous command, then this one
             self._poses = integrate(self._poses, self._velocity[:, 0], self._velocity[:, 1], np.minimum(latency, self.task.dt))
@@ -261,11 +291,7 @@ class BatchedNavEnv:
         obs = observe(self._observed(published), poses, self._goals)
         outcome, reward, terminated, truncated = judge(self.task, clear, obs, in_bounds(self.world, poses), self._steps,
                                                        self._nearest_return(published))
-        info = {"final_obs": obs.copy(), "outcome": outcome, "pose": poses.copy()}
-        ended = np.flatnonzero(outcome)
-        if len(ended):
-            obs[ended] = self._start_episodes(ended)
-        return obs, reward, terminated, truncated, info
+        return obs, outcome, reward, terminated, truncated
 
     def _sweep(self, poses: np.ndarray, v: np.ndarray, w: np.ndarray, latency: np.ndarray) -> np.ndarray:
         """Robot poses (N, 24, 3) at each observed beam's measurement time: back along this step's arc for
@@ -279,13 +305,18 @@ class BatchedNavEnv:
             out = sweep_poses(out, self._velocity[:, 0], self._velocity[:, 1], older)
         return out
 
-    def _check_actions(self, actions) -> np.ndarray:
+    def _angular_speeds(self, actions) -> np.ndarray:
+        """The commanded w (N,) of each copy's action, after checking the actions (one reduction: an action
+        past the last fails the lookup)."""
         actions = np.asarray(actions)
-        if actions.shape != (self.n_envs,) or not np.issubdtype(actions.dtype, np.integer):
+        if actions.shape != (self.n_envs,) or actions.dtype.kind not in "iu":
             raise ValueError(f"expected {self.n_envs} integer actions, got shape {actions.shape} {actions.dtype}")
-        if actions.min() < 0 or actions.max() >= len(self._angular):
-            raise ValueError(f"actions must lie in [0, {len(self._angular)}), got {actions.min()}..{actions.max()}")
-        return actions
+        if actions.dtype.kind == "u" or np.minimum.reduce(actions) >= 0:  # the ufunc: cheaper than .min()
+            try:
+                return self._angular[actions]
+            except IndexError:
+                pass
+        raise ValueError(f"actions must lie in [0, {len(self._angular)}), got {actions.min()}..{actions.max()}")
 
     # ----- state, read-only copies
 
@@ -303,6 +334,35 @@ class BatchedNavEnv:
     def episode_steps(self) -> np.ndarray:
         """Steps taken in each copy's current episode (N,)."""
         return self._steps.copy()
+
+
+class _CompiledStep:
+    """A :class:`BatchedNavEnv`'s step by :func:`sim.step_kernel.step`, in place on its state, and its
+    episodes' first observations by :func:`sim.step_kernel.observe_starts`."""
+
+    def __init__(self, env: BatchedNavEnv):
+        rays, lidar = env._rays, env.lidar
+        self.env, self.n = env, env.n_envs
+        self.geometry = (*step_kernel.geometry(env._obstacles), step_kernel.beam_table(rays))
+        self.picks = beam_indices(len(rays), float(rays[0]), float(rays[1] - rays[0]))
+        self.params = step_kernel.step_params(env.task, env.world, lidar.noise_sigma, lidar.range_min,
+                                              lidar.range_max, OBS_RANGE_MAX)
+
+    def __call__(self, v: np.ndarray, w: np.ndarray, noise: np.ndarray) -> tuple:
+        """``(obs, outcome, reward, terminated, truncated, episodes ended)`` of a step with applied (v, w)
+        and lidar noise (N, rays)."""
+        env, n = self.env, self.n
+        out = (np.empty((n, OBS_SIZE), np.float32), np.empty(n, np.int8), np.empty(n, np.float32),
+               np.empty(n, np.bool_), np.empty(n, np.bool_))
+        ended = step_kernel.step(env._poses, env._velocity, env._steps, v, w, noise, env._goals, *self.geometry,
+                                 self.picks, self.params, *out)
+        return (*out, ended)
+
+    def observe_starts(self, distances: np.ndarray, noise: np.ndarray, poses: np.ndarray,
+                       goals: np.ndarray) -> np.ndarray:
+        obs = np.empty((len(poses), OBS_SIZE), np.float32)
+        step_kernel.observe_starts(np.ascontiguousarray(distances), noise, poses, goals, self.picks, self.params, obs)
+        return obs
 
 
 class _BlockNoise:
