@@ -76,11 +76,11 @@ def _unauthorized(what: str) -> HTTPException:
                          headers={"WWW-Authenticate": "Bearer"})
 
 
-def require_token(request: Request, credentials: Credentials) -> None:
+async def require_token(request: Request, credentials: Credentials) -> None:
     if not _valid(request, credentials):
         raise _unauthorized("this request")
 
 
-def require_read_access(request: Request, credentials: Credentials) -> None:
+async def require_read_access(request: Request, credentials: Credentials) -> None:
     if not (is_loopback(request.client.host if request.client else None) or _valid(request, credentials)):
         raise _unauthorized("reading from a non-loopback address")

@@ -243,6 +243,18 @@ class Store:
             raise Conflict(f"trial {trial_id} is finished ({row.outcome.value})")
         return row
 
+    @staticmethod
+    def _all_running(db: Session, trial_ids: set[int]) -> None:
+        """:meth:`_running` for several trials in one query (the writer's flush, ten times a second)."""
+        if not trial_ids:
+            return
+        outcomes = dict(db.execute(sa.select(Trial.id, Trial.outcome).where(Trial.id.in_(trial_ids))).all())
+        for trial_id in sorted(trial_ids):
+            if trial_id not in outcomes:
+                raise NotFound(f"trial {trial_id} not found")
+            if outcomes[trial_id] is not None:
+                raise Conflict(f"trial {trial_id} is finished ({Outcome(outcomes[trial_id]).value})")
+
     def append_samples(self, trial_id: int, samples: Iterable[Sample]) -> int:
         """Add a batch of poses to a running trial; returns how many were stored."""
         return self.append_batch({trial_id: samples}, {})[0]
@@ -261,12 +273,12 @@ class Store:
         message_rows = [{**r, "trial_id": trial_id} for trial_id, batch in messages.items()
                         for r in self._message_rows(trial_id, batch)]
         with self._write() as db:
-            for trial_id in sorted({*samples, *messages}):
-                self._running(db, trial_id)
+            self._all_running(db, {*samples, *messages})
+            conn = db.connection()  # Core executemany: the ORM's bulk path costs more than the insert itself
             if sample_rows:
-                db.execute(sa.insert(TrajectorySample), sample_rows)
+                conn.execute(sa.insert(TrajectorySample.__table__), sample_rows)
             if message_rows:
-                db.execute(sa.insert(TrialMessage), message_rows)
+                conn.execute(sa.insert(TrialMessage.__table__), message_rows)
         return len(sample_rows), len(message_rows)
 
     @staticmethod
@@ -347,6 +359,11 @@ class Store:
     def get_trial(self, trial_id: int) -> TrialOut:
         with self._read() as db:
             return trial_out(self._trial(db, trial_id))
+
+    def running_trial_ids(self) -> list[int]:
+        """The ids of the running trials, in order (the health check's: no trial is loaded for it)."""
+        with self._read() as db:
+            return list(db.scalars(sa.select(Trial.id).where(Trial.outcome.is_(None)).order_by(Trial.id)))
 
     def list_trials(self, *, session_id: int | None = None, world: str | None = None, algorithm: str | None = None,
                     outcome: Outcome | None = None, state: str | None = None, limit: int | None = None,

@@ -156,6 +156,21 @@ def test_bad_runner_input_is_refused(store):
     assert store.trajectory(trial.id) == []  # nothing of the refused batch was stored
 
 
+def test_a_batch_over_several_trials_is_refused_whole_if_one_is_not_running(store):
+    first, second = new_session(store, "tb3_1"), new_session(store, "tb3_2")
+    running = store.create_trial(first.id, Slot(goal_index=0, repetition=0), Pose(x=0, y=0))
+    finished = store.create_trial(second.id, Slot(goal_index=0, repetition=0), Pose(x=0, y=0))
+    store.finish_trial(finished.id, "timeout")
+    assert store.running_trial_ids() == [running.id]
+    with pytest.raises(Conflict, match=f"trial {finished.id} is finished \\(timeout\\)"):
+        store.append_batch({running.id: line(3), finished.id: line(3)}, {})
+    with pytest.raises(NotFound, match="trial 9999 not found"):
+        store.append_batch({running.id: line(3)}, {9999: [Message(1.0, "scan", "sensor_msgs/msg/LaserScan", b"")]})
+    assert store.trajectory(running.id) == []  # nothing of either refused batch was stored
+    assert store.append_batch({running.id: line(3)}, {running.id: [Message(1.0, "scan", "sensor_msgs/msg/LaserScan",
+                                                                          b"\0\1\0\0")]}) == (3, 1)
+
+
 def test_override_keeps_the_automatic_outcome_in_the_trial_and_the_log(store):
     session = new_session(store)
     trial = store.create_trial(session.id, Slot(goal_index=0, repetition=0), Pose(x=0, y=0))

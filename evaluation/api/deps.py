@@ -1,5 +1,10 @@
 """Shared pieces of the routes: the app's settings, store and runner as dependencies, access levels, documented
-errors."""
+errors.
+
+Dependencies that do no I/O (these, the access checks of :mod:`evaluation.auth`, :func:`evaluation.api.query.no_query`)
+are ``async def``: FastAPI runs a plain ``def`` dependency on its thread pool, a hop through another thread and
+back for each one on each request, which under load waits its turn for the interpreter (the runner's threads
+share it) several times a request."""
 
 from __future__ import annotations
 
@@ -39,21 +44,21 @@ def errors(*codes: int) -> dict[int | str, dict]:
     return {code: {"model": InvalidOut if code == 422 else ErrorOut, "description": text[code]} for code in codes}
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     """The settings the app was built with."""
     return request.app.state.settings
 
 
-def get_store(request: Request) -> Store:
+async def get_store(request: Request) -> Store:
     """The store the app's lifespan opened (or was given)."""
     return request.app.state.store
 
 
-def get_optional_runner(request: Request) -> TrialRunner | None:
+async def get_optional_runner(request: Request) -> TrialRunner | None:
     return request.app.state.runner
 
 
-def get_runner(runner: Annotated[TrialRunner | None, Depends(get_optional_runner)]) -> TrialRunner:
+async def get_runner(runner: Annotated[TrialRunner | None, Depends(get_optional_runner)]) -> TrialRunner:
     if runner is None:
         raise HTTPException(status.HTTP_409_CONFLICT, detail=f"{NO_RUNNER}: trials cannot be started or aborted here")
     return runner

@@ -15,4 +15,4 @@ router = APIRouter(tags=["service"])
 @router.get("/health", dependencies=READ_NO_QUERY, responses=errors(401, 422))
 def health(store: StoreDep, runner: OptionalRunnerDep) -> Health:
     return Health(version=__version__, database=store.engine.dialect.name, runner=runner is not None,
-                  running_trials=[t.id for t in store.list_trials(state="running")], malformed=MALFORMED.snapshot())
+                  running_trials=store.running_trial_ids(), malformed=MALFORMED.snapshot())

@@ -22,7 +22,7 @@ router = APIRouter(prefix="/live", tags=["live"])
 LIVE_ERRORS = errors(401, 422, 503)
 
 
-def get_hub(runner: OptionalRunnerDep) -> LiveHub:
+async def get_hub(runner: OptionalRunnerDep) -> LiveHub:
     """The runner's live hub (``runner.hub``)."""
     hub = getattr(runner, "hub", None)
     if hub is None:

@@ -39,7 +39,7 @@ class NoQuery(QueryModel):
     """No query parameter at all."""
 
 
-def no_query(_: Annotated[NoQuery, Query()]) -> None:
+async def no_query(_: Annotated[NoQuery, Query()]) -> None:
     """A route dependency: the route takes no query parameter."""
 
 
