@@ -9,12 +9,13 @@ floor (:mod:`bench.floor_app`: one trivial route per path, the same uvicorn conf
 seconds each (after a 2 s warm-up):
 
 1. floor, robots silent;
-2. floor, robots publishing (nobody listens: the machine carries the publisher as in phase 4);
-3. the service, robots silent;
-4. the service, robots publishing, each robot in a running trial (real-arena mode: confirmed at the start,
-   then started through the API).
+2. the service, robots silent;
+3. the service, robots publishing, each robot in a running trial (real-arena mode: confirmed at the start,
+   then started through the API);
+4. floor, robots still publishing (the service stopped: nobody listens, but the machine carries the same
+   publisher as in phase 3, right after it).
 
-Targets, computed: the service's p99 in phase 4 at most 2x the floor's p99 in phase 2 (the same request rate
+Targets, computed: the service's p99 in phase 3 at most 2x the floor's p99 in phase 4 (the same request rate
 on the same machine load), and no pose missing: for each trial, the poses published from the first stamped
 inside the trial's window (its clock start ``t0``, the goal's stamp, to ``t0`` + episode time + paused time,
 as the service recorded them) to the last, against the poses stored in its trajectory.
@@ -218,42 +219,55 @@ def main() -> None:
         floor, floor_url = start_floor()
         try:
             phases = [phase("floor, robots silent", floor, floor_url, args, tmp)]
-            robots = Publisher(args.robots, args.hz, tmp / "sent_floor.json")
-            phases.append(phase(f"floor, {args.robots} robots x {args.hz:g} Hz", floor, floor_url, args, tmp, robots))
-            robots.stop()
+            service = run_service(args, tmp, names, phases)
+            try:
+                phases.append(phase(f"floor, {args.robots} robots x {args.hz:g} Hz", floor, floor_url, args, tmp,
+                                    service["robots"]))
+            finally:
+                published = service["robots"].stop()
         finally:
             floor.terminate()
             floor.wait(30)
-        server, url = start_service(tmp, timeout_s=args.duration * 10 + 100, popen=psutil.Popen)
-        rss: list[float] = []
-        sampling = threading.Event()
+        stored = count_missing(f"sqlite:///{tmp / 'arena.db'}", service["trials"], published["sent"])
+    report(args, phases, stored, published["late_ticks"], service["rss"], service["rss_loaded"], load_start,
+           time.monotonic() - began)
 
-        def sample_rss() -> None:
-            while not sampling.wait(1.0):
-                rss.append(server.memory_info().rss / 2**20)
 
-        sampler = threading.Thread(target=sample_rss)
-        sampler.start()
-        try:
-            token = (tmp / "token").read_text().strip()
-            api = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=30)
-            phases.append(phase("service, robots silent", server, url, args, tmp))
-            robots = Publisher(args.robots, args.hz, tmp / "sent.json")
-            try:
-                trials = start_trials(api, names)
-                rss_loaded = len(rss)
-                phases.append(phase(f"service, {args.robots} robots x {args.hz:g} Hz", server, url, args, tmp, robots))
-                for trial_id in trials.values():
-                    api.post(f"/api/trials/{trial_id}/abort", json={"operator": "bench", "reason": "end of benchmark"})
-            finally:
-                published = robots.stop()
-        finally:
-            sampling.set()
-            sampler.join()
-            server.terminate()
-            server.wait(30)
-        stored = count_missing(f"sqlite:///{tmp / 'arena.db'}", trials, published["sent"])
-    report(args, phases, stored, published["late_ticks"], rss, rss_loaded, load_start, time.monotonic() - began)
+def run_service(args, tmp: Path, names: list[str], phases: list[dict]) -> dict:
+    """Phases 2 and 3 (appended to ``phases``), the service stopped after them; the robots are left publishing.
+    Returns the robots, the trials and the service's RSS samples (MiB, one a second; ``rss_loaded``: the index
+    at which the trials had started)."""
+    server, url = start_service(tmp, timeout_s=args.duration * 10 + 100, popen=psutil.Popen)
+    rss: list[float] = []
+    sampling = threading.Event()
+
+    def sample_rss() -> None:
+        while not sampling.wait(1.0):
+            rss.append(server.memory_info().rss / 2**20)
+
+    sampler = threading.Thread(target=sample_rss)
+    sampler.start()
+    robots = None
+    try:
+        token = (tmp / "token").read_text().strip()
+        api = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=30)
+        phases.append(phase("service, robots silent", server, url, args, tmp))
+        robots = Publisher(args.robots, args.hz, tmp / "sent.json")
+        trials = start_trials(api, names)
+        rss_loaded = len(rss)
+        phases.append(phase(f"service, {args.robots} robots x {args.hz:g} Hz", server, url, args, tmp, robots))
+        for trial_id in trials.values():
+            api.post(f"/api/trials/{trial_id}/abort", json={"operator": "bench", "reason": "end of benchmark"})
+    except BaseException:
+        if robots is not None:
+            robots.stop()
+        raise
+    finally:
+        sampling.set()
+        sampler.join()
+        server.terminate()
+        server.wait(30)
+    return {"robots": robots, "trials": trials, "rss": rss, "rss_loaded": rss_loaded}
 
 
 def cpu_ms(phase: dict) -> float:
@@ -262,7 +276,7 @@ def cpu_ms(phase: dict) -> float:
 
 
 def report(args, phases, stored, late_ticks, rss, rss_loaded, load_start, took) -> None:
-    floor_quiet, floor_loaded, idle, loaded = phases
+    floor_quiet, idle, loaded, floor_loaded = phases
     ratio = loaded["p99"] / floor_loaded["p99"]
     met = ratio <= RATIO_TARGET and stored["missing"] == 0
     rows = [[p["name"], p["n"], f"{p['p50']:.1f}", f"{p['p99']:.1f}", f"{p['max']:.1f}", p["errors"], p["late"],
@@ -288,7 +302,7 @@ def report(args, phases, stored, late_ticks, rss, rss_loaded, load_start, took) 
         f"{args.duration:g} s a phase after a {WARMUP_S:g} s warm-up. Absolute latencies include waiting for a core on "
         f"this shared {os.cpu_count()}-core machine (server, generator and publisher share it with whatever else "
         f"runs), which is why the targets are ratios against the floor measured in the same run, on the same "
-        f"machine load (phase 2 carries the publisher as phase 4 does).",
+        f"machine load (phase 4 runs right after phase 3, with the same publisher).",
         "",
         table(["phase", "requests", "p50 (ms)", "p99 (ms)", "max (ms)", "errors",
                f"sent > {LATE_S * 1000:g} ms late", "server CPU (% of a core)", "generator CPU", "publisher CPU",
@@ -300,8 +314,8 @@ def report(args, phases, stored, late_ticks, rss, rss_loaded, load_start, took) 
         f"- service p99 idle / floor p99 idle: {idle['p99'] / floor_quiet['p99']:.2f}x (for information)",
         f"- where the service's CPU goes: {cpu_ms(idle):.1f} ms of CPU a request with the robots silent against the "
         f"floor's {cpu_ms(floor_quiet):.1f} ms (authentication, strict query checks, database reads, larger answers); "
-        f"the robots' poses and scans add {loaded['server_cpu'] - idle['server_cpu']:.0f} % of a core (phase 4 minus "
-        f"phase 3), on the same interpreter as the requests",
+        f"the robots' poses and scans add {loaded['server_cpu'] - idle['server_cpu']:.0f} % of a core (phase 3 minus "
+        f"phase 2), on the same interpreter as the requests",
         f"- poses published inside the trials' windows: {stored['published']:,} ({args.robots} trials of "
         f"{stored['mean_s']:.0f} s on average; "
         f"publisher ticks late by more than a period: {late_ticks}); missing from the stored trajectories: "
