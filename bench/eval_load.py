@@ -182,7 +182,7 @@ def count_missing(db_url: str, trials: dict[str, int], sent: dict[str, list[floa
     """Per trial, the poses published from the first inside its window to the last vs those stored (read from
     the service's database once it has stopped)."""
     store = Store.open(db_url)
-    published = missing = 0
+    published = missing = refused = 0
     length = 0.0
     endings: Counter[str] = Counter()
     try:
@@ -190,16 +190,20 @@ def count_missing(db_url: str, trials: dict[str, int], sent: dict[str, list[floa
             trial = store.get_trial(trial_id)
             t0 = store.message_times(trial_id, "goal_pose")[0][0]
             t_end = t0 + (trial.episode_time or 0.0) + (trial.paused_time or 0.0)
-            finished = next(e for e in store.events(trial_id=trial_id) if e.kind == "trial_finished")
+            events = store.events(trial_id=trial_id)
+            finished = next(e for e in events if e.kind == "trial_finished")
             endings[finished.detail.get("reason", trial.outcome.value)] += 1
             window = [t for t in sent[ns] if t0 - EPS <= t <= t_end + EPS]
             stored = {s.t for s in store.trajectory(trial_id, "tracker")}
             published += len(window)
-            missing += len(set(window) - stored)
+            lost = set(window) - stored
+            missing += len(lost)
+            refused += sum(e.kind == "pose_refused" and e.detail.get("source") == "tracker" and e.detail.get("t") in lost
+                           for e in events)
             length += t_end - t0
     finally:
         store.close()
-    return {"published": published, "missing": missing, "mean_s": length / len(trials),
+    return {"published": published, "missing": missing, "refused": refused, "mean_s": length / len(trials),
             "endings": ", ".join(f"{n} {reason}" for reason, n in endings.most_common())}
 
 
@@ -319,7 +323,8 @@ def report(args, phases, stored, late_ticks, rss, rss_loaded, load_start, took) 
         f"- poses published inside the trials' windows: {stored['published']:,} ({args.robots} trials of "
         f"{stored['mean_s']:.0f} s on average; "
         f"publisher ticks late by more than a period: {late_ticks}); missing from the stored trajectories: "
-        f"**{stored['missing']}** (target 0: **{'met' if stored['missing'] == 0 else 'missed'}**). A trial's window "
+        f"**{stored['missing']}**, of which refused by the pose trust gate (logged in the trial's events): "
+        f"{stored['refused']} (target 0: **{'met' if stored['missing'] == 0 else 'missed'}**). A trial's window "
         f"runs from its clock start (the stamp of the goal it sent) to its end (start + episode time + paused "
         f"time), as the service recorded them, not from its stored samples",
         f"- how the trials ended: {stored['endings']} (operator_abort: stopped by the benchmark at the end)",
