@@ -54,6 +54,8 @@ WARMUP_S = 2.0
 LATE_S = 0.010  # a request whose task started this much after its due time was not sent on schedule
 RATIO_TARGET = 2.0
 EPS = 1e-6  # s: stamps at a window's bounds
+SATURATED = (", near all that one interpreter can use (one uvicorn worker, the runner's threads on the same "
+             "interpreter lock): requests queue behind each other, which the floor's 2 ms a request never does")
 
 
 class CpuMeter:
@@ -319,7 +321,8 @@ def report(args, phases, stored, late_ticks, rss, rss_loaded, load_start, took) 
         f"- where the service's CPU goes: {cpu_ms(idle):.1f} ms of CPU a request with the robots silent against the "
         f"floor's {cpu_ms(floor_quiet):.1f} ms (authentication, strict query checks, database reads, larger answers); "
         f"the robots' poses and scans add {loaded['server_cpu'] - idle['server_cpu']:.0f} % of a core (phase 3 minus "
-        f"phase 2), on the same interpreter as the requests",
+        f"phase 2), on the same interpreter as the requests; under load the service used "
+        f"{loaded['server_cpu']:.0f} % of a core{SATURATED if loaded['server_cpu'] >= 85 else ''}",
         f"- poses published inside the trials' windows: {stored['published']:,} ({args.robots} trials of "
         f"{stored['mean_s']:.0f} s on average; "
         f"publisher ticks late by more than a period: {late_ticks}); missing from the stored trajectories: "
