@@ -55,7 +55,7 @@ LATE_S = 0.010  # a request whose task started this much after its due time was 
 RATIO_TARGET = 2.0
 EPS = 1e-6  # s: stamps at a window's bounds
 SATURATED = (", near all that one interpreter can use (one uvicorn worker, the runner's threads on the same "
-             "interpreter lock): requests queue behind each other, which the floor's 2 ms a request never does")
+             "interpreter lock): requests queue behind each other")
 
 
 class CpuMeter:
