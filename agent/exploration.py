@@ -8,6 +8,13 @@ Fidelity: the paper states no epsilon schedule, and its released code decays eps
 not per episode. The ``paper`` preset's ``start = 1.0, decay = 0.99, end = 0.05`` (the TurtleBot3 machine
 learning examples' constants) is therefore arena's, applied per episode: exploration reaches its floor after
 299 episodes.
+
+``linear_steps`` (off in every preset) replaces the per-episode decay by a linear one over env steps::
+
+    epsilon(t) = start + (end - start) * min(1, t / linear_steps)      t = env steps so far (all copies)
+
+which is Stable-Baselines3's DQN schedule (``exploration_fraction * total_timesteps = linear_steps``), so a
+benchmark can give both the same exploration as a function of the same quantity.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ class EpsilonSchedule(FrozenConfig):
     start: float = Field(1.0, ge=0.0, le=1.0)
     end: float = Field(0.05, ge=0.0, le=1.0)
     decay: float = Field(0.99, gt=0.0, le=1.0)
+    linear_steps: int | None = Field(None, ge=1)  # set: linear from start to end over this many env steps
 
     @model_validator(mode="after")
     def _end_not_above_start(self) -> EpsilonSchedule:
@@ -29,7 +37,10 @@ class EpsilonSchedule(FrozenConfig):
             raise ValueError(f"epsilon end ({self.end}) must not exceed start ({self.start})")
         return self
 
-    def __call__(self, episodes_done: int) -> float:
+    def __call__(self, episodes_done: int, env_steps: int) -> float:
+        """Epsilon after ``episodes_done`` finished episodes and ``env_steps`` transitions (all copies)."""
+        if self.linear_steps is not None:
+            return self.start + (self.end - self.start) * min(1.0, env_steps / self.linear_steps)
         return max(self.end, self.start * self.decay ** episodes_done)
 
 

@@ -116,7 +116,7 @@ class Trainer:
         steps_at_start, updates_due = p.env_steps, 0.0
         try:
             while p.episodes < c.episodes and not stop():
-                epsilon = c.epsilon(p.episodes)
+                epsilon = c.epsilon(p.episodes, p.env_steps)
                 self.learner.anneal(p.episodes / c.episodes)
                 greedy, q_max = (t.numpy() for t in self.learner.greedy_with_values(torch.from_numpy(obs)))
                 actions = epsilon_greedy(greedy, epsilon, c.network.n_actions, self.rng)

@@ -109,9 +109,19 @@ def test_learner_fits_a_one_step_problem_and_hard_copies_the_target():
         assert torch.equal(a, b)  # 300 updates: copied at update 300
 
 
+def test_linear_epsilon_follows_env_steps_not_episodes():
+    """SB3's DQN schedule: linear from start to end over linear_steps transitions, then flat at end."""
+    sched = EpsilonSchedule(start=1.0, end=0.05, linear_steps=100_000)
+    assert sched(0, 0) == 1.0 and sched(10**6, 0) == 1.0  # episodes do not move it
+    assert sched(0, 50_000) == pytest.approx(0.525) and sched(0, 25_000) == pytest.approx(0.7625)
+    assert sched(0, 100_000) == pytest.approx(0.05) and sched(0, 10**7) == pytest.approx(0.05)
+    with pytest.raises(ValueError):
+        EpsilonSchedule(linear_steps=0)
+
+
 def test_epsilon_schedule_and_greedy_choice():
     sched = EpsilonSchedule(start=1.0, end=0.05, decay=0.99)
-    assert sched(0) == 1.0 and sched(1) == pytest.approx(0.99) and sched(10_000) == 0.05
+    assert sched(0, 0) == 1.0 and sched(1, 10**6) == pytest.approx(0.99) and sched(10_000, 0) == 0.05
     with pytest.raises(ValueError):
         EpsilonSchedule(start=0.1, end=0.5)
     greedy = np.full(10_000, 3)

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from agent.config import preset_config
+from agent.exploration import EpsilonSchedule
 from agent.metrics import read_metrics
 from agent.model_file import load_model
 from agent.networks import NetworkSpec
@@ -42,6 +43,18 @@ def test_training_is_deterministic_for_a_seed(tmp_path):
     assert a != c
     wa, wb = (load_model(tmp_path / d / MODEL).network.state_dict() for d in "ab")
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
+def test_linear_epsilon_is_a_function_of_the_env_steps_taken(tmp_path):
+    """With ``linear_steps`` each episode's epsilon is the linear schedule at the env steps before its last
+    step (all copies counted), down to the floor, whatever the number of episodes finished."""
+    schedule = EpsilonSchedule(start=1.0, end=0.1, linear_steps=400)
+    train(tiny(episodes=20).replace(epsilon=schedule), tmp_path, progress_bar=False)
+    records = read_metrics(tmp_path / METRICS)
+    assert records[-1].env_steps > 400, "the run goes past the schedule's end"
+    for r in records:
+        assert r.epsilon == pytest.approx(1.0 - 0.9 * min(1.0, (r.env_steps - 4) / 400), abs=1e-6)
+    assert records[-1].epsilon == pytest.approx(0.1)
 
 
 def test_metrics_checkpoint_and_model_are_written(tmp_path):
