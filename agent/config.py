@@ -9,6 +9,10 @@
   to 5e-5 over the run, gradient clipping, target copied every 250 updates; trains a stage in minutes.
   (Huber loss was tried and learned far slower with these +200 / -20 rewards: MSE stays.)
 
+``anneal_steps`` (off in every preset): the learning rate (``learner.lr_final``) anneals over that many env
+steps (all copies) instead of over the run's episodes: Stable-Baselines3's schedules are functions of env
+steps, and a benchmark gives both learners the same one.
+
 ``continue_after_goal`` (off in every preset): a robot that reaches its goal starts its next episode where it
 stands, with a new goal (only a collision or a timeout sends it back to the spawn), as the TurtleBot3
 machine-learning examples do. Off, the episode ends on arrival and the next starts at the spawn, as in the
@@ -75,6 +79,7 @@ class TrainConfig(FrozenConfig):
     replay_size: int = Field(1_000_000, ge=1)
     learning_starts: int = 64  # transitions in replay before the first update
     transitions_per_update: int = Field(1, ge=1)  # env transitions collected per gradient update
+    anneal_steps: int | None = Field(None, ge=1)  # anneal lr over this many env steps; None: over the episodes
     continue_after_goal: bool = False  # after an arrival, drive on from there to a new goal (see below)
     sensors: SensorModels = "ideal"  # lidar and actuation models: "ideal" (the paper's) or "realistic"
     randomise: bool = False  # draw the sensor and actuation parameters per episode

@@ -117,7 +117,7 @@ class Trainer:
         try:
             while p.episodes < c.episodes and not stop():
                 epsilon = c.epsilon(p.episodes, p.env_steps)
-                self.learner.anneal(p.episodes / c.episodes)
+                self.learner.anneal(p.env_steps / c.anneal_steps if c.anneal_steps else p.episodes / c.episodes)
                 greedy, q_max = (t.numpy() for t in self.learner.greedy_with_values(torch.from_numpy(obs)))
                 actions = epsilon_greedy(greedy, epsilon, c.network.n_actions, self.rng)
                 next_obs, reward, terminated, truncated, info = env.step(actions)

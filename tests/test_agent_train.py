@@ -57,6 +57,18 @@ def test_linear_epsilon_is_a_function_of_the_env_steps_taken(tmp_path):
     assert records[-1].epsilon == pytest.approx(0.1)
 
 
+def test_anneal_steps_moves_the_learning_rate_by_env_steps(tmp_path):
+    """With ``anneal_steps`` the rate at the last step is the linear anneal at the env steps before it, not at
+    the fraction of episodes done (a 10**6-episode budget would leave it at lr)."""
+    config = tiny(episodes=10**6).replace(anneal_steps=1000)
+    trainer = Trainer(config, tmp_path)
+    trainer.run(stop=lambda: trainer.progress.env_steps >= 800, progress_bar=False)
+    lr, final = config.learner.lr, config.learner.lr_final
+    expected = lr + (final - lr) * (trainer.progress.env_steps - 4) / 1000
+    assert trainer.learner.optimizer.param_groups[0]["lr"] == pytest.approx(expected)
+    assert expected < 0.5 * lr
+
+
 def test_metrics_checkpoint_and_model_are_written(tmp_path):
     progress = train(tiny(), tmp_path, progress_bar=False)
     records = read_metrics(tmp_path / METRICS)
