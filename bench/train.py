@@ -268,6 +268,9 @@ def render(header: dict, runs: list[dict]) -> str:
                 ratio = f"SB3 / arena = {b['median_steps'] / a['median_steps']:.2f}"
             lines.append(f"{names[pairing]}: median env steps to {TARGET:.0%}: {ratio}"
                          + f"; median env steps/s while training, arena / SB3 = {a['steps_per_s'] / b['steps_per_s']:.2f}.")
+    most = max((v["n"] for v in summaries.values()), default=0)
+    lines += [f"{who[key]} ({names[key[0]]}): {v['n']} seed(s) only, the others {most}: the run ended before "
+              "the rest." for key, v in summaries.items() if v["n"] < most]
     a, b = summaries.get(("like", "arena")), summaries.get(("like", "sb3"))
     if a and b:
         met = a["median_steps"] < b["median_steps"]
