@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from agent.config import preset_config
+from agent.exploration import EpsilonSchedule
 from agent.metrics import read_metrics
 from agent.model_file import load_model
 from agent.networks import NetworkSpec
@@ -42,6 +43,30 @@ def test_training_is_deterministic_for_a_seed(tmp_path):
     assert a != c
     wa, wb = (load_model(tmp_path / d / MODEL).network.state_dict() for d in "ab")
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
+def test_linear_epsilon_is_a_function_of_the_env_steps_taken(tmp_path):
+    """With ``linear_steps`` each episode's epsilon is the linear schedule at the env steps before its last
+    step (all copies counted), down to the floor, whatever the number of episodes finished."""
+    schedule = EpsilonSchedule(start=1.0, end=0.1, linear_steps=400)
+    train(tiny(episodes=20).replace(epsilon=schedule), tmp_path, progress_bar=False)
+    records = read_metrics(tmp_path / METRICS)
+    assert records[-1].env_steps > 400, "the run goes past the schedule's end"
+    for r in records:
+        assert r.epsilon == pytest.approx(1.0 - 0.9 * min(1.0, (r.env_steps - 4) / 400), abs=1e-6)
+    assert records[-1].epsilon == pytest.approx(0.1)
+
+
+def test_anneal_steps_moves_the_learning_rate_by_env_steps(tmp_path):
+    """With ``anneal_steps`` the rate at the last step is the linear anneal at the env steps before it, not at
+    the fraction of episodes done (a 10**6-episode budget would leave it at lr)."""
+    config = tiny(episodes=10**6).replace(anneal_steps=1000)
+    trainer = Trainer(config, tmp_path)
+    trainer.run(stop=lambda: trainer.progress.env_steps >= 800, progress_bar=False)
+    lr, final = config.learner.lr, config.learner.lr_final
+    expected = lr + (final - lr) * (trainer.progress.env_steps - 4) / 1000
+    assert trainer.learner.optimizer.param_groups[0]["lr"] == pytest.approx(expected)
+    assert expected < 0.5 * lr
 
 
 def test_metrics_checkpoint_and_model_are_written(tmp_path):
