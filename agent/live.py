@@ -46,6 +46,8 @@ class Decision:
     reason: str              # why holding ("" while driving)
     action: int | None = None
     distance: float | None = None
+    pose_stamp: float | None = None  # capture stamp of the pose it was decided on (the tracker's frame, the odom's)
+    scan_stamp: float | None = None  # header stamp of the scan it was decided on
 
     @property
     def holding(self) -> bool:
@@ -79,7 +81,7 @@ class LivePolicy:
         self.reduction = reduction_of(model)
         self._lock = threading.Lock()
         self.scan: tuple[float, Scan] | None = None
-        self.pose: tuple[float, tuple[float, float, float]] | None = None
+        self.pose: tuple[float, tuple[float, float, float], float | None] | None = None  # arrival, pose, stamp
         self.goal: tuple[float, float] | None = None
         self.goal_reached = False
         self.tracker_lost = False
@@ -101,9 +103,10 @@ class LivePolicy:
                 return
             self.scan = (self.clock(), scan)
 
-    def on_pose(self, x: float, y: float, yaw: float) -> None:
+    def on_pose(self, x: float, y: float, yaw: float, stamp: float | None = None) -> None:
+        """Keep a pose; ``stamp`` (its capture time) only travels on with the decisions made on it."""
         with self._lock:
-            self.pose = (self.clock(), (x, y, yaw))
+            self.pose = (self.clock(), (x, y, yaw), stamp)
 
     def on_goal(self, goal: Pose2DStamped) -> bool:
         """Accept a goal; one with an empty frame, a non-finite position or outside ``goal_bounds`` is refused
@@ -188,26 +191,29 @@ class LivePolicy:
                     or self.pose is not None and now - self.pose[0] > self.pose_max_age)
 
     # --- the decision ----------------------------------------------------------------------------------
-    def _hold(self, reason: str, distance: float | None = None) -> Decision:
-        return Decision(0.0, 0.0, "holding", reason, None, distance)
-
     def decide(self) -> Decision:
+        """The command for the inputs held now; it names the stamps of the scan and pose it saw."""
         now = self.clock()
         with self._lock:
             scan, pose, goal, model, reduction = self.scan, self.pose, self.goal, self.model, self.reduction
+            stamps = {"pose_stamp": pose[2] if pose else None, "scan_stamp": scan[1].t if scan else None}
+
+            def hold(reason: str, distance: float | None = None) -> Decision:
+                return Decision(0.0, 0.0, "holding", reason, None, distance, **stamps)
+
             if goal is None:
-                return self._hold("stalled" if self.stalled else "no goal")
+                return hold("stalled" if self.stalled else "no goal")
             if self.use_tracker and self.tracker_lost:
-                return self._hold("tracker lost")
+                return hold("tracker lost")
             if scan is None or now - scan[0] > self.max_age:
-                return self._hold("no scan" if scan is None else "scan stale")
+                return hold("no scan" if scan is None else "scan stale")
             if pose is None or now - pose[0] > self.pose_max_age:
-                return self._hold("no pose" if pose is None else "pose stale")
+                return hold("no pose" if pose is None else "pose stale")
             distance = math.hypot(goal[0] - pose[1][0], goal[1] - pose[1][1])
             if self.goal_reached or distance < self.task.goal_radius:
                 self.goal_reached = True
-                return self._hold("goal reached", distance)
+                return hold("goal reached", distance)
         obs = state_vector(scan[1], pose[1], goal, reduction)
         with torch.inference_mode():
             action = int(model.network(torch.from_numpy(obs)).argmax(dim=1)[0])
-        return Decision(self.task.linear_speed, self.task.actions[action], "driving", "", action, distance)
+        return Decision(self.task.linear_speed, self.task.actions[action], "driving", "", action, distance, **stamps)

@@ -11,7 +11,9 @@ meanwhile (:meth:`agent.live.LivePolicy.on_stall`), so a woken agent never drive
 emergency stop still in its queue. Asked to (``{"command": "return"}`` on ``arena/NS/agent/control``) it
 drives back to the start instead (:mod:`agent.return_drive`), steering on every pose. It holds a liveliness
 token (``arena/NS/agent/alive``) and publishes a JSON status on ``arena/NS/agent/status`` at least twice a
-second. On SIGINT/SIGTERM it sends a zero Twist and closes.
+second. After every ``cmd_vel`` it says on ``arena/NS/agent/decision`` what triggered it and the stamps of the
+pose and scan it was decided on (:func:`wire.keys.agent_decision`), so the age of what the robot is driven on
+can be measured (``bench/pipeline.py``). On SIGINT/SIGTERM it sends a zero Twist and closes.
 
 It may hold several models (``--model A --model B``): the first drives until the evaluation service picks
 another through the ``arena/NS/agent/select`` queryable (before each trial of a session of several models);
@@ -72,6 +74,7 @@ class AgentNode:
         self.returning: _Return | None = None  # a drive back to the start the service asked for
         self._cmd = session.declare_publisher(keys.cmd_vel(self.ns))
         self._status = session.declare_publisher(keys.agent_status(self.ns))
+        self._decision = session.declare_publisher(keys.agent_decision(self.ns))
         self._subs = [
             subscribe(session, keys.scan(self.ns), codecs.decode_scan, self._on_scan),
             subscribe(session, keys.goal_pose(self.ns), codecs.decode_pose_stamped, self._on_goal),
@@ -80,14 +83,14 @@ class AgentNode:
         if pose_source == "tracker":
             self._subs += [
                 subscribe(session, keys.tracked_pose(self.ns), codecs.decode_pose_stamped,
-                          lambda _k, p: self._on_pose(p.x, p.y, p.yaw)),
+                          lambda _k, p: self._on_pose(p.x, p.y, p.yaw, p.t)),
                 subscribe(session, keys.tracker_status(self.ns), decode_json, lambda _k, s: policy.on_tracker_status(s)),
                 session.liveliness().declare_subscriber(keys.tracker_alive(self.ns), self._on_tracker_liveliness,
                                                         history=True),
             ]
         else:
             self._subs.append(subscribe(session, keys.odom(self.ns), codecs.decode_odom,
-                                        lambda _k, o: self._on_pose(o.x, o.y, o.yaw)))
+                                        lambda _k, o: self._on_pose(o.x, o.y, o.yaw, o.t)))
         self._select = session.declare_queryable(keys.agent_select(self.ns), self._on_select)
         self._alive = session.liveliness().declare_token(keys.agent_alive(self.ns))
         self._heart = threading.Thread(target=self._beating, name="agent-heartbeat", daemon=True)
@@ -98,7 +101,7 @@ class AgentNode:
             self._start_return(command)
         elif self.policy.on_control(command):
             self.returning = None
-            self._act(time.monotonic())  # the zero Twist goes out now, not at the next scan
+            self._act(time.monotonic(), trigger="control")  # the zero Twist goes out now, not at the next scan
 
     def _on_select(self, query) -> None:
         """Switch to the named model (and hold until the next goal); the reply says which model drives now."""
@@ -112,7 +115,7 @@ class AgentNode:
                 with self._lock:
                     self.policy.use(model)
                     self.active = name
-                self._act(time.monotonic(), announce=True)  # hold at once and say which model is in use
+                self._act(time.monotonic(), announce=True, trigger="select")  # hold at once, say which model drives
                 reply = {"ok": True, "model": name, "hash": model.hash, "algorithm": model.algorithm,
                          "source": model.source}
         except (DecodeError, ValueError) as exc:  # unreadable request, or a model the task refuses
@@ -135,17 +138,18 @@ class AgentNode:
         if request.controller == "policy":
             self.policy.on_goal(codecs.Pose2DStamped(request.pose[0], request.pose[1], 0.0, 0.0))
         self.returning = _Return(request)
-        self._act(time.monotonic())
+        self._act(time.monotonic(), trigger="return")
 
     def _on_goal(self, _key: str, goal: codecs.Pose2DStamped) -> None:
         if self.policy.on_goal(goal):
             self.returning = None  # the next trial begins
 
-    def _on_pose(self, x: float, y: float, yaw: float) -> None:
-        self.policy.on_pose(x, y, yaw)
+    def _on_pose(self, x: float, y: float, yaw: float, stamp: float) -> None:
+        received = time.monotonic()
+        self.policy.on_pose(x, y, yaw, stamp)
         r = self.returning
         if r is not None and r.steering:
-            self._act(time.monotonic())  # the go-to-pose controller steers on every pose, not every scan
+            self._act(received, trigger="pose")  # the go-to-pose controller steers on every pose, not every scan
 
     def _decide(self) -> Decision:
         r = self.returning
@@ -169,12 +173,12 @@ class AgentNode:
         """The tracker's token went away (process died, link lost): hold now, not when the pose is stale."""
         if sample.kind == zenoh.SampleKind.DELETE:
             self.policy.on_tracker_status({"state": "lost"})
-            self._act(time.monotonic())
+            self._act(time.monotonic(), trigger="tracker lost")
 
     def _on_scan(self, _key: str, scan: codecs.Scan) -> None:
         received = time.monotonic()
         self.policy.on_scan(scan)
-        self._act(received)
+        self._act(received, trigger="scan")
 
     def _heartbeat(self) -> bool:
         """Under ``_lock``: a gap over ``max_age`` since the last beat means the process was stalled (True)."""
@@ -191,25 +195,36 @@ class AgentNode:
             with self._lock:
                 stalled = self._heartbeat()
             if stalled:
-                self._act(time.monotonic())  # the zero Twist and the "stalled" status go out now
+                self._act(time.monotonic(), trigger="stall")  # the zero Twist and the "stalled" status go out now
 
-    def _act(self, since: float, announce: bool = False) -> None:
+    def _act(self, since: float, announce: bool = False, *, trigger: str) -> None:
+        """Decide and send one command; ``since``: when what triggered it arrived (monotonic)."""
         with self._lock:  # scan callbacks and the watchdog never interleave their commands
             self._heartbeat()
             decision = self._decide()
-            self._cmd.put(codecs.encode_twist(*clamp_twist(decision.linear, decision.angular)))
+            linear, angular = clamp_twist(decision.linear, decision.angular)
+            self._cmd.put(codecs.encode_twist(linear, angular))
+            sent = time.time()
             self.latency_ms = (time.monotonic() - since) * 1e3
+            self._say_decided(decision, linear, angular, sent, trigger)
             changed = decision.state != self.last.state or decision.reason != self.last.reason
             self.last, self.last_decided = decision, time.monotonic()
             self.commands += 1
             if announce or changed or time.monotonic() - self.last_status >= STATUS_PERIOD:
                 self._publish_status()
 
+    def _say_decided(self, decision: Decision, linear: float, angular: float, sent: float, trigger: str) -> None:
+        """The ``arena/NS/agent/decision`` record of the command just sent (under ``_lock``)."""
+        self._decision.put(json.dumps({
+            "t": sent, "trigger": trigger, "linear": linear, "angular": angular, "state": decision.state,
+            "reason": decision.reason, "pose_stamp": decision.pose_stamp, "scan_stamp": decision.scan_stamp,
+            "latency_ms": None if self.latency_ms is None else round(self.latency_ms, 3)}))
+
     def tick(self) -> None:
         """Watchdog: without fresh scans nobody calls :meth:`_act`; re-decide (and so stop) from here."""
         now = time.monotonic()
         if now - self.last_decided >= REDECIDE_AFTER or (not self.last.holding and self.policy.stale()):
-            self._act(now)
+            self._act(now, trigger="watchdog")
         elif now - self.last_status >= STATUS_PERIOD:
             with self._lock:
                 self._publish_status()
@@ -242,6 +257,7 @@ class AgentNode:
         with self._lock:
             self._cmd.put(codecs.encode_twist(0.0, 0.0))
             self.last = Decision(0.0, 0.0, "holding", "stopped")
+            self._say_decided(self.last, 0.0, 0.0, time.time(), "shutdown")
             self._publish_status()
         self._alive.undeclare()
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from sim.lidar import LidarModel
 from sim.vec_env import BatchedNavEnv
 from wire import codecs, keys
 from wire.session import open_session
+from wire.subscriber import decode_json, subscribe
 
 torch.set_num_threads(1)
 
@@ -347,3 +349,49 @@ def test_after_a_stall_the_goal_is_dropped_even_with_fresh_looking_inputs_until_
     assert (held.state, held.reason, held.linear, held.angular) == ("holding", "stalled", 0.0, 0.0)
     policy.on_goal(codecs.Pose2DStamped(1.0, 0.0, 0.0, 0.0, frame_id="map"))  # the service sends it again
     assert policy.decide().state == "driving"
+
+
+def test_every_command_is_followed_by_its_decision_naming_the_pose_and_scan_it_was_decided_on(zenoh_ports, tmp_path):
+    """``arena/NS/agent/decision``: what the benchmark's pose and scan ages are computed from."""
+    world = load_world("stage1")
+    policy = LivePolicy(constant_action_model(tmp_path / "m.pt", 3), TaskConfig.paper())
+    node_session, session = open_session(), open_session()
+    node = AgentNode(node_session, policy, "tb3_1", "tracker")
+    heard: list[tuple[str, object]] = []
+    subscribe(session, keys.agent_decision("tb3_1"), decode_json, lambda _k, d: heard.append(("decision", d)))
+    subscribe(session, keys.cmd_vel("tb3_1"), codecs.decode_twist, lambda _k, t: heard.append(("cmd_vel", t)))
+    goal, pose, scan = (session.declare_publisher(k) for k in (keys.goal_pose("tb3_1"), keys.tracked_pose("tb3_1"),
+                                                                 keys.scan("tb3_1")))
+    ranges = lidar.scan(world, np.zeros(3))
+
+    def decided(pose_stamp: float, scan_stamp: float):
+        return next((d for kind, d in list(heard) if kind == "decision" and d["trigger"] == "scan"
+                     and (d["pose_stamp"], d["scan_stamp"]) == (pose_stamp, scan_stamp)), None)
+
+    try:
+        def first():  # until the sessions have met
+            goal.put(codecs.encode_pose_stamped(1.0, 1.0, 0.0, 0.0, "map"))
+            pose.put(codecs.encode_pose_stamped(0.0, 0.0, 0.0, 1000.25, "map"))
+            scan.put(codecs.encode_scan(ranges, 1000.5))
+            time.sleep(0.1)
+            return decided(1000.25, 1000.5)
+
+        assert wait_until(first, 15, "a decision on the first pose and scan")["state"] == "driving"
+        pose.put(codecs.encode_pose_stamped(0.01, 0.0, 0.0, 1000.75, "map"))
+        wait_until(lambda: policy.pose is not None and policy.pose[2] == 1000.75, 5, "the newer pose")
+        before = time.time()
+        scan.put(codecs.encode_scan(ranges, 1001.0))
+        d = wait_until(lambda: decided(1000.75, 1001.0), 5, "a decision on the newer pose and scan")
+        assert before <= d["t"] <= time.time() and 0 <= d["latency_ms"] < 1000
+        assert (d["state"], d["reason"], d["linear"], d["angular"]) == ("driving", "", 0.15, 0.75)
+    finally:
+        node.stop()
+        time.sleep(0.3)
+        session.close()
+        node_session.close()
+    kinds = [kind for kind, _ in heard]
+    assert kinds == ["cmd_vel", "decision"] * (len(kinds) // 2), "each cmd_vel is followed by its decision"
+    twists = [(d["linear"], d["angular"]) for kind, d in heard if kind == "decision"]
+    assert twists == [t for kind, t in heard if kind == "cmd_vel"], "a decision says what its cmd_vel carried"
+    last = heard[-1][1]
+    assert (last["trigger"], last["state"], last["linear"], last["angular"]) == ("shutdown", "holding", 0.0, 0.0)

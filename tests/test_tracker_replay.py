@@ -143,6 +143,8 @@ def test_live_node_publishes_exactly_the_replayed_poses(recording, tmp_path, zen
     [marker] = [c.reshape(4, 2) for c, i in zip(corners, ids.ravel()) if i == 0]
     assert np.abs(np.array(tracked["corners"]) - marker).max() < 2.0
     assert all(s["corners"] is None for s in lost)
+    # every frame accounted for: tb3_1 measured in each (a pose each), tb3_2 never seen (no pose)
+    assert tracked["frames_by_state"] == {"tracking": FRAMES} and lost[-1]["frames_by_state"] == {"lost": FRAMES}
 
 
 def test_bad_scene_input_is_refused_with_the_reason(recording, tmp_path, capsys):

@@ -5,7 +5,10 @@ Per frame and whitelisted robot: ``geometry_msgs/PoseStamped`` (stamp = the fram
 its state changes and at least every ``status_period`` seconds. A lost robot publishes its lost status and
 no pose. The status carries the marker's outline in the frame (``corners``: 4 pixels, ArUco order, of the
 marker at the filtered pose; corner 0 -> 1 is the heading; null when lost), so a viewer can draw the
-detection over the camera image without running anything of the tracker. The poses come from the same
+detection over the camera image without running anything of the tracker, and ``frames_by_state``: how many
+frames left the robot tracking (measured in that frame: pose published), coasting (not measured, e.g. the
+marker not found or its measurement gated: predicted pose published) or lost (no pose). With the source's
+``dropped`` and ``faults`` it accounts for every frame that arrived without giving a pose. The poses come from the same
 :class:`~tracker.pipeline.TrackerPipeline` as offline replay.
 """
 
@@ -16,7 +19,7 @@ import json
 import logging
 import math
 import time
-from collections import deque
+from collections import Counter, deque
 
 import numpy as np
 
@@ -44,6 +47,7 @@ class TrackerNode:
         self._status_pubs = {ns: session.declare_publisher(keys.tracker_status(ns)) for ns in robots}
         self._alive = [session.liveliness().declare_token(keys.tracker_alive(ns)) for ns in robots]
         self._last_status: dict[str, tuple[str, float]] = {}
+        self._states = {ns: Counter() for ns in robots}  # frames by the robot's state after each
         self.latencies: deque[float] = deque(maxlen=600)  # seconds, frame in -> poses published
 
     def handle(self, image: np.ndarray, t: float) -> list[RobotPose]:
@@ -55,6 +59,7 @@ class TrackerNode:
         for p in poses:
             if p.valid:
                 self._pose_pubs[p.namespace].put(codecs.encode_pose_stamped(p.x, p.y, p.yaw, p.t, "map"))
+            self._states[p.namespace][p.state] += 1
         self.latencies.append(time.perf_counter() - received)
         now = time.monotonic()
         due = [p for p in poses if self._status_due(p, now)]
@@ -78,6 +83,7 @@ class TrackerNode:
             "marker_id": pose.marker_id, "fps": pipe["fps"], "latency_ms": round(float(lat[-1]), 3),
             "latency_p95_ms": round(float(np.percentile(lat, 95)), 3), "frames": pipe["frames"],
             "found_by": pipe["found_by"], "faults": pipe["faults"], "corners": self._corners(pose),
+            "frames_by_state": dict(self._states[pose.namespace]),
         }
         if self.source is not None:
             out["source"] = self.source.status().to_dict()

@@ -40,7 +40,7 @@ ACCESS_CONTROL = {
          "key_exprs": ["**"]},
         {"id": "deliver", "permission": "allow", "flows": ["egress"],
          "messages": ["put", "delete", "query", "liveliness_token"], "key_exprs": ["**"]},
-        _publish("command-robots", ["**/cmd_vel", "arena/*/agent/status", "arena/*/agent/alive"]),
+        _publish("command-robots", ["**/cmd_vel", "arena/*/agent/status", "arena/*/agent/decision", "arena/*/agent/alive"]),
         {"id": "answer-selection", "permission": "allow", "flows": ["ingress"], "messages": ["declare_queryable"],
          "key_exprs": ["arena/*/agent/select"]},
         _publish("publish-poses", ["**/tracked_pose", "arena/*/tracker/**"]),
