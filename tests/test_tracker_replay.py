@@ -147,6 +147,24 @@ def test_live_node_publishes_exactly_the_replayed_poses(recording, tmp_path, zen
     assert tracked["frames_by_state"] == {"tracking": FRAMES} and lost[-1]["frames_by_state"] == {"lost": FRAMES}
 
 
+def test_gray_frames_track_as_accurately_as_colour_frames(recording):
+    """The live tracker decodes Zenoh frames straight to gray (ZenohSource(gray=True)): the JPEG's luma, not
+    BGR converted to gray, so pixels differ by a level or two; the poses must stay as close to the truth."""
+    config = _config(recording)
+    truth = {row.frame: row for row in read_truth(recording / "truth.csv")}
+    errors = {}
+    for mode in (cv2.IMREAD_COLOR, cv2.IMREAD_GRAYSCALE):
+        pipeline, errors[mode] = TrackerPipeline(config), []
+        for i in range(FRAMES):
+            pose = pipeline.process(cv2.imread(str(recording / "frames" / f"frame{i}.jpg"), mode), i / FPS)[0]
+            assert pose.state == "tracking"
+            yaw = (pose.yaw - truth[i].yaw + math.pi) % (2 * math.pi) - math.pi
+            errors[mode].append((math.hypot(pose.x - truth[i].x, pose.y - truth[i].y), abs(yaw)))
+    colour, gray = np.array(errors[cv2.IMREAD_COLOR]), np.array(errors[cv2.IMREAD_GRAYSCALE])
+    assert gray[:, 0].mean() < colour[:, 0].mean() * 1.05 and gray[:, 0].max() < colour[:, 0].max() * 1.05  # 1.4 mm
+    assert gray[:, 1].mean() < colour[:, 1].mean() * 1.1 and gray[:, 1].max() < colour[:, 1].max() * 1.2  # 0.14 deg
+
+
 def test_bad_scene_input_is_refused_with_the_reason(recording, tmp_path, capsys):
     with pytest.raises(ValueError, match="MARKER_ID=NAMESPACE"):
         parse_whitelist(["tb3_1"])

@@ -209,3 +209,29 @@ def test_zenoh_frames_carry_their_stamps_and_bad_messages_are_counted(zenoh_port
         source.close()
         session.close()
     assert source.ended and not source.status().connected
+
+
+def test_a_gray_zenoh_source_hands_out_the_jpegs_luma(zenoh_ports):
+    """What the live tracker reads: one channel, the JPEG's own gray, at a third of the cost of BGR."""
+    from wire import codecs, keys
+    from wire.session import open_session
+
+    session = open_session()
+    source = open_source("zenoh", size=(W, H), gray=True)
+    try:
+        pub = session.declare_publisher(keys.camera_image())
+        jpeg = cv2.imencode(".jpg", numbered(1234))[1].tobytes()
+        frame = None
+        deadline = time.monotonic() + 15
+        while frame is None and time.monotonic() < deadline:
+            pub.put(codecs.encode_compressed_image(jpeg, 7.5))
+            frame = source.read(timeout=0.3)
+        assert frame is not None, "no frame came over Zenoh"
+    finally:
+        source.close()
+        session.close()
+    assert frame.image.shape == (H, W) and frame.image.dtype == np.uint8 and frame.t == 7.5
+    np.testing.assert_array_equal(frame.image, cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_GRAYSCALE))
+    as_bgr = cv2.cvtColor(cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2GRAY)
+    assert np.abs(frame.image.astype(int) - as_bgr).max() <= 2  # what the tracker made of the BGR frame before
+    assert number_of(cv2.cvtColor(frame.image, cv2.COLOR_GRAY2BGR)) == 1234

@@ -132,7 +132,7 @@ def run_node(args: argparse.Namespace) -> int:
     session = open_session(zenoh_options(args))
     try:
         with open_source(args.source, size=(cam.width, cam.height), zenoh_options=zenoh_options(args),
-                         session=session) as source:
+                         session=session, gray=True) as source:  # Zenoh frames decode to gray, all the pipeline reads
             node = TrackerNode(session, parse_whitelist(args.robot).values(), status_period=args.status_period,
                                source=source)
             print(f"tracker: reading {args.source}, ready", flush=True)

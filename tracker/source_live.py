@@ -146,12 +146,14 @@ class ZenohSource(FrameSource):
     """``sensor_msgs/CompressedImage`` frames on ``[camera/]camera/image_raw/compressed``; ``t`` = header stamp.
 
     The Zenoh callback only stores the newest payload; JPEG decoding happens in :meth:`read`, so frames the
-    consumer never takes cost nothing. Malformed messages are counted by the subscriber."""
+    consumer never takes cost nothing. Malformed messages are counted by the subscriber. ``gray``: decode straight
+    to one channel (H, W): the JPEG's luma as it is, without upsampling the chroma and converting it to BGR, about
+    a third of the CPU time (``bench/pipeline.py``); the tracker works on gray only."""
 
     kind = "zenoh"
     live = True
 
-    def __init__(self, spec: str, camera: str = "", size=None, options=None, session=None) -> None:
+    def __init__(self, spec: str, camera: str = "", size=None, options=None, session=None, gray: bool = False) -> None:
         from wire import keys
         from wire.codecs import decode_compressed_image
         from wire.session import open_session
@@ -163,6 +165,7 @@ class ZenohSource(FrameSource):
         except ValueError as exc:
             raise SourceError(f"{spec}: {exc}") from None
         self._own_session = session is None
+        self._decode_as = cv2.IMREAD_GRAYSCALE if gray else cv2.IMREAD_COLOR
         self._session = session or open_session(options)
         self._malformed = MalformedCounter()
         self._slot = LatestSlot()
@@ -197,7 +200,7 @@ class ZenohSource(FrameSource):
             if item is None:
                 return None
             data, stamp, index = item
-            image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+            image = cv2.imdecode(np.frombuffer(data, np.uint8), self._decode_as)
             if self.accept(image, f"{self.key}: frame {index}"):
                 self.health.delivered()
                 return Frame(image, stamp, index)

@@ -62,7 +62,7 @@ class SourceError(ValueError):
 
 @dataclass(frozen=True, eq=False)
 class Frame:
-    image: np.ndarray  # BGR uint8 (H, W, 3)
+    image: np.ndarray  # BGR uint8 (H, W, 3); gray (H, W) from a Zenoh source opened with gray=True
     t: float  # capture time, seconds
     index: int  # frame number in a recording; count of frames captured so far for live sources
 
@@ -197,13 +197,15 @@ def image_paths(spec: str) -> list[str] | None:
 
 
 def open_source(spec: str, *, size: tuple[int, int] | None = None, fps: float | None = None,
-                zenoh_options=None, session=None, topic: str | None = None) -> FrameSource:
+                zenoh_options=None, session=None, topic: str | None = None, gray: bool = False) -> FrameSource:
     """Open the source ``spec`` names (see the module docstring); raises SourceError when it can't.
 
     ``size`` (width, height): frames of any other size are faults (cameras are asked for this size).
     ``fps``: the rate of an image sequence (default 30), a video without one, or asked of a camera.
     ``zenoh_options`` / ``session``: how a ``zenoh`` source joins the network (a given session stays open).
     ``topic``: the image topic of a recording (default: its only image topic); refused for other sources.
+    ``gray``: a ``zenoh`` source decodes its JPEG frames straight to gray (H, W), a third of the cost of BGR, for a
+    consumer that works on gray only (the live tracker); the other sources hand out BGR whatever it says.
     """
     from tracker import source_files, source_live, source_rosbag
 
@@ -213,7 +215,8 @@ def open_source(spec: str, *, size: tuple[int, int] | None = None, fps: float | 
     if topic is not None and not source_rosbag.is_recording(Path(text).expanduser()):
         raise SourceError(f"{text}: a topic ({topic}) only applies to a rosbag2 recording or an MCAP file")
     if text == "zenoh" or text.startswith("zenoh:"):
-        return source_live.ZenohSource(text, text.partition(":")[2], size=size, options=zenoh_options, session=session)
+        return source_live.ZenohSource(text, text.partition(":")[2], size=size, options=zenoh_options, session=session,
+                                       gray=gray)
     if text.lower().startswith(STREAM_SCHEMES):
         return source_live.CaptureSource(text, text, kind="stream", size=size, fps=fps)
     if text.isdigit() or text.startswith("/dev/video"):
