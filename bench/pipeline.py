@@ -1,6 +1,12 @@
-"""End-to-end latency on loopback: camera frame -> tracker -> tracked_pose -> agent -> cmd_vel.
+"""End-to-end latency on loopback: camera frame -> tracker -> tracked_pose -> agent -> cmd_vel, in two modes.
 
-The real processes run as children (``arena tracker run --source zenoh``, ``arena agent run --pose tracker``,
+``--mode hop`` (section ``pipeline``) measures each hop's own latency, the agent answering every pose at once.
+``--mode deployed`` (section ``pipeline-deployed``, :mod:`bench.pipeline_deployed`) runs the control loop as
+deployed, the camera at 30 Hz and the scans at 5 Hz from the virtual robot's own timing, and measures what the
+robot feels: the age of the pose and of the scan when each cmd_vel leaves. ``--mode both`` (the default) runs
+one after the other.
+
+Hop mode: the real processes run as children (``arena tracker run --source zenoh``, ``arena agent run --pose tracker``,
 OMP/MKL threads 1) on an embedded Zenoh mesh of their own port range. This script plays camera and robot over
 real Zenoh: it renders stage2 frames of a Burger circling the centre (``sim.render.OverheadRenderer``, default
 camera, written to a temp YAML for the tracker), JPEG-encodes them (quality 90, as the virtual camera) and
@@ -15,9 +21,10 @@ pose. Timestamps are taken in this process on receipt (``perf_counter``):
                      same run, same mesh
 
 Hops are reported as measured (nothing subtracted), next to the floor; the CPU time the tracker and the agent
-spend per frame (psutil) is added as the figure that does not depend on what else the machine runs.
+spend per frame (psutil) is added as the figure that does not depend on what else the machine runs. Frames that
+give no pose are counted by cause from the tracker's own counters (:func:`bench.pipeline_probe.count_frames`).
 
-    .venv/bin/python bench/pipeline.py [--frames 300] [--warmup 30] [--fps 30]
+    .venv/bin/python bench/pipeline.py [--mode both] [--frames 300] [--warmup 30] [--fps 30] [--seconds 60]
 """
 
 from __future__ import annotations
@@ -40,7 +47,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from arena.processes import ProcessGroup, arena_argv  # noqa: E402
-from bench.pipeline_probe import NS, CpuMeter, Probe  # noqa: E402
+from bench import pipeline_deployed  # noqa: E402
+from bench.pipeline_probe import NS, CpuMeter, FrameCount, Probe, count_frames, p95_ms, stats  # noqa: E402
 from bench.report import table, write_section  # noqa: E402
 from sim.lidar import scan as lidar_scan  # noqa: E402
 from sim.render import OverheadRenderer, RobotView  # noqa: E402
@@ -131,6 +139,7 @@ class Run:
     cpu: dict[str, float]     # CPU seconds of the tracker and the agent over the measured frames
     load: float
     model_note: str
+    frames: FrameCount        # what became of the measured frames
 
 
 def measure(frames: int, warmup: int, fps: float) -> Run:
@@ -162,18 +171,15 @@ def measure(frames: int, warmup: int, fps: float) -> Run:
         probe.close()
         session.close()
     cmds = [i for i in measured if i in probe.commanded]
+    frames = count_frames(probe.tracker_statuses, list(probe.stamps.values()), probe.pose_stamps,
+                          probe.stamps[measured.start], probe.stamps[measured.stop - 1])
     return Run(hop1=[probe.posed[i] - probe.sent[i] for i in measured if i in probe.posed],
                hop2=[probe.commanded[i][0] - probe.scanned[i] for i in cmds],
                end_to_end=[probe.commanded[i][0] - probe.sent[i] for i in cmds],
                floor=floor, decode=decode, driving=sum(probe.commanded[i][1] > 0 for i in cmds),
                jpeg_kib=float(np.median([len(j) for j in jpegs])) / 1024,
                tracker_p95_ms=probe.status.get("tracker", {}).get("latency_p95_ms"), cpu=cpu.used, load=load,
-               model_note=model_note)
-
-
-def stats(seconds: list[float]) -> tuple[str, str, int]:
-    ms = np.asarray(seconds) * 1e3
-    return (f"{np.median(ms):.2f}", f"{np.percentile(ms, 95):.2f}", len(ms)) if len(ms) else ("-", "-", 0)
+               model_note=model_note, frames=frames)
 
 
 def report(run: Run, frames: int, warmup: int, fps: float) -> str:
@@ -182,42 +188,58 @@ def report(run: Run, frames: int, warmup: int, fps: float) -> str:
             ["end to end: frame published -> cmd_vel received", *stats(run.end_to_end)],
             ["floor: empty Zenoh message round trip (2 processes)", *stats(run.floor)],
             ["for reference: JPEG decode of one frame (CPU time, 1 thread, benchmark process)", *stats(run.decode)]]
-    p95 = float(np.percentile(np.asarray(run.end_to_end) * 1e3, 95)) if run.end_to_end else math.inf
+    p95 = p95_ms(run.end_to_end)
     per_frame = {name: 1e3 * seconds / frames for name, seconds in run.cpu.items()}
     return "\n\n".join([
-        "## End-to-end latency on loopback (`bench/pipeline.py`)",
+        "## End-to-end latency on loopback, hop by hop (`bench/pipeline.py --mode hop`)",
+        "What each hop costs when nothing waits: the benchmark plays camera and robot and answers every tracked "
+        "pose at once with its scan, so the agent decides on each pose as soon as it arrives. This is the "
+        "pipeline's own latency, not what a robot feels: the deployed agent decides when a scan arrives (5 Hz) on "
+        "the pose it holds then (the next section).",
         f"The real `arena tracker run --source zenoh` and `arena agent run --pose tracker` (OMP/MKL threads 1) on an "
         f"embedded Zenoh mesh; the benchmark publishes {WORLD} frames of a Burger circling at {SPEED} m/s "
         f"(1280 x 720, default camera, JPEG quality {JPEG_QUALITY}, median {run.jpeg_kib:.0f} KiB) at {fps:g} Hz, "
         "stamped with their capture time, the goal, and on each tracked pose the matching 360-beam scan. Times are "
         "taken on receipt in the benchmark process, nothing subtracted: each hop includes two Zenoh transfers, and "
         "**the loopback timings include the JPEG decode in the tracker** (hop 1; a camera handing over raw frames "
-        f"would not need it). Median and p95 over {frames} frames after {warmup} warm-up frames; the floor is "
+        f"would not need it). Median, p95 and p99 over {frames} frames after {warmup} warm-up frames; the floor is "
         f"measured in the same run, {len(run.floor)} pings at the same rate. Agent model: {run.model_note}.",
-        table(["", "median (ms)", "p95 (ms)", "n"], rows),
+        table(["", "median (ms)", "p95 (ms)", "p99 (ms)", "n"], rows),
         f"Frames published {frames}, tracked poses received {len(run.hop1)}, commands received "
-        f"{len(run.end_to_end)} ({run.driving} driving). The tracker's own processing time (frame taken -> poses "
+        f"{len(run.end_to_end)} ({run.driving} driving). Frames without a pose, by cause (the tracker's counters "
+        f"between its statuses about the frames just before and just after the measured ones): "
+        f"{run.frames.describe()} The tracker's own processing time (frame taken -> poses "
         f"published, from its status, last frames incl. warm-up): p95 {run.tracker_p95_ms} ms. Load average at the "
         f"start: {run.load:.2f} on {os.cpu_count()} cores shared with other work.",
         f"CPU time per measured frame (user + system, all threads, independent of what else runs): tracker "
         f"{per_frame['tracker']:.2f} ms, agent {per_frame['agent']:.2f} ms, together {sum(per_frame.values()):.2f} ms.",
         f"Target: tracker + agent processing <= 10 ms p95 end to end. Measured end to end, with the transfers and "
         f"the JPEG decode: p95 {p95:.2f} ms, target {'met' if p95 <= 10 else 'NOT met'}.",
-        f"Command: `.venv/bin/python bench/pipeline.py --frames {frames} --warmup {warmup} --fps {fps:g}`",
+        f"Command: `.venv/bin/python bench/pipeline.py --mode hop --frames {frames} --warmup {warmup} --fps {fps:g}`",
     ])
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--frames", type=int, default=300, help="measured frames (default 300)")
-    ap.add_argument("--warmup", type=int, default=30, help="frames after the agent first drives (default 30)")
-    ap.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30)")
+    ap.add_argument("--mode", choices=["hop", "deployed", "both"], default="both",
+                    help="hop: each hop answered at once; deployed: the control loop as deployed (default both)")
+    ap.add_argument("--frames", type=int, default=300, help="hop: measured frames (default 300)")
+    ap.add_argument("--warmup", type=int, default=30, help="hop: frames after the agent first drives (default 30)")
+    ap.add_argument("--fps", type=float, default=30.0, help="hop: frame rate (default 30)")
+    ap.add_argument("--seconds", type=float, default=60.0, help="deployed: measured seconds (default 60)")
+    ap.add_argument("--settle", type=float, default=5.0,
+                    help="deployed: seconds of driving before the measurement (default 5)")
     args = ap.parse_args()
-    if args.frames < 1 or args.warmup < 0 or not args.fps > 0:
-        ap.error("--frames >= 1, --warmup >= 0 and --fps > 0 please")
-    body = report(measure(args.frames, args.warmup, args.fps), args.frames, args.warmup, args.fps)
-    print(body)
-    write_section("pipeline", body)
+    if args.frames < 1 or args.warmup < 0 or not args.fps > 0 or not args.seconds > 0 or args.settle < 0:
+        ap.error("--frames >= 1, --warmup >= 0, --fps > 0, --seconds > 0 and --settle >= 0 please")
+    if args.mode in ("hop", "both"):
+        body = report(measure(args.frames, args.warmup, args.fps), args.frames, args.warmup, args.fps)
+        print(body)
+        write_section("pipeline", body)
+    if args.mode in ("deployed", "both"):
+        body = pipeline_deployed.report(pipeline_deployed.measure(args.seconds, args.settle), args.seconds, args.settle)
+        print(body)
+        write_section("pipeline-deployed", body)
     return 0
 
 

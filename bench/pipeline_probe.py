@@ -1,4 +1,5 @@
-"""The benchmark's end of the Zenoh mesh for ``bench/pipeline.py``: what it publishes, what it timestamps.
+"""The benchmark's end of the Zenoh mesh for ``bench/pipeline.py``: what it publishes, what it timestamps, the
+count of frames that gave no pose, by cause, and the percentiles both modes report.
 
 Run as a script, it is the floor's second process: it answers every empty ping with an empty pong.
 """
@@ -10,6 +11,7 @@ import sys
 import threading
 import time
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -50,13 +52,16 @@ class Probe:
         self.goal_pub = session.declare_publisher(keys.goal_pose(NS))
         self.ping_pub = session.declare_publisher(PING)
         self.by_stamp: dict[int, int] = {}  # capture time in ms -> frame index
+        self.stamps: dict[int, float] = {}  # frame index -> capture time
         self.sent: dict[int, float] = {}
         self.posed: dict[int, float] = {}
+        self.pose_stamps: list[float] = []
         self.scanned: dict[int, float] = {}
         self.commanded: dict[int, tuple[float, float]] = {}  # frame -> (time, linear velocity)
         self.awaiting: deque[int] = deque()  # frames whose scans wait for their cmd_vel, oldest first
         self.pong = threading.Event()
         self.status: dict[str, dict] = {}
+        self.tracker_statuses: list[dict] = []  # every one, for the frame count
         self._subs = [
             session.declare_subscriber(keys.tracked_pose(NS), self._on_pose),
             session.declare_subscriber(keys.cmd_vel(NS), self._on_cmd),
@@ -70,6 +75,7 @@ class Probe:
         payload = codecs.encode_compressed_image(jpeg, stamp)
         with self.lock:
             self.by_stamp[round(stamp * 1e3)] = i
+            self.stamps[i] = stamp
             self.sent[i] = time.perf_counter()
         self.frame_pub.put(payload)
 
@@ -88,6 +94,7 @@ class Probe:
         pose = codecs.decode_pose_stamped(bytes(sample.payload.to_bytes()))
         key = round(pose.t * 1e3)
         with self.lock:
+            self.pose_stamps.append(pose.t)
             i = next((self.by_stamp[k] for k in (key, key - 1, key + 1) if k in self.by_stamp), None)
             if i is None or i in self.posed:
                 return
@@ -106,10 +113,87 @@ class Probe:
 
     def _on_status(self, part: str, sample) -> None:
         self.status[part] = json.loads(bytes(sample.payload.to_bytes()))
+        if part == "tracker":
+            self.tracker_statuses.append(self.status[part])
 
     def close(self) -> None:
         for sub in self._subs:
             sub.undeclare()
+
+
+def stats(seconds: list[float]) -> tuple[str, str, str, int]:
+    """Median, p95 and p99 in ms (two decimals) and n."""
+    ms = np.asarray(seconds) * 1e3
+    if not len(ms):
+        return "-", "-", "-", 0
+    return (*(f"{v:.2f}" for v in np.percentile(ms, [50, 95, 99])), len(ms))
+
+
+def p95_ms(seconds: list[float]) -> float:
+    return float(np.percentile(np.asarray(seconds) * 1e3, 95)) if len(seconds) else float("inf")
+
+
+def us(t: float) -> int:
+    """A stamp as whole microseconds: the key frames and poses are matched on (a stamp's decoders may differ in
+    the last bit)."""
+    return round(t * 1e6)
+
+
+@dataclass
+class FrameCount:
+    """The frames captured in a window and what became of each, from the tracker's own counters (its status:
+    the source's ``frames``, ``dropped`` and ``faults``, the robot's ``frames_by_state``) between the status of
+    the window's first frame and that of its last, so the window is exact to the frame."""
+
+    published: int   # frames the camera published (the benchmark's own subscriber saw them)
+    posed: int       # of them, frames whose tracked_pose the benchmark received
+    dropped: int     # overwritten in the tracker's latest-only slot by a newer frame before it took them
+    unreadable: int  # undecodable or of the wrong size
+    lost: int        # processed with the robot lost: no pose by design
+    coasting: int    # processed, the marker not measured in it: the predicted pose was published
+    processed: int   # frames the pipeline ran on
+    seconds: float   # capture time the window spans
+
+    @property
+    def without_pose(self) -> int:
+        return self.published - self.posed
+
+    @property
+    def unexplained(self) -> int:
+        """Frames without a pose and without a counted cause (transport, or a drop counted at the window's edge)."""
+        return self.without_pose - self.dropped - self.unreadable - self.lost
+
+    def describe(self) -> str:
+        return (f"{self.published} frames captured in {self.seconds:.1f} s, {self.posed} gave a pose "
+                f"({self.coasting} of them coasting: marker not measured, the predicted pose published); "
+                f"{self.without_pose} without a pose: {self.dropped} dropped unread by the tracker because a newer "
+                f"frame had arrived (its latest-only queue), {self.lost} with the robot lost, {self.unreadable} "
+                f"unreadable, {self.unexplained} unexplained (the tracker's counters and the frames seen differ "
+                f"by this much at the window's edges). The pipeline ran on {self.processed}.")
+
+
+def count_frames(statuses: list[dict], frames: list[float], poses: list[float], start: float, end: float) -> FrameCount:
+    """What became of the frames captured in [start, end] (stamps), bounded by the tracker statuses about the
+    last frame before ``start`` and the first frame at or after ``end``."""
+    stamped = sorted((s for s in statuses if isinstance(s.get("stamp"), (int, float))), key=lambda s: s["stamp"])
+    before = [s for s in stamped if s["stamp"] < start]
+    after = [s for s in stamped if s["stamp"] >= end]
+    if not before or not after:
+        raise RuntimeError("no tracker status on both sides of the measured window")
+    s0, s1 = before[-1], after[0]
+    lo, hi = us(s0["stamp"]), us(s1["stamp"])
+    published = {us(t) for t in frames if lo < us(t) <= hi}
+    posed = published & {us(t) for t in poses}
+
+    def counters(s: dict) -> dict[str, int]:
+        source, states = s.get("source", {}), s.get("frames_by_state", {})
+        return {"dropped": source.get("dropped", 0), "unreadable": sum(source.get("faults", {}).values()),
+                "lost": states.get("lost", 0), "coasting": states.get("coasting", 0),
+                "processed": sum(states.values())}
+
+    c0, c1 = counters(s0), counters(s1)
+    return FrameCount(published=len(published), posed=len(posed), seconds=s1["stamp"] - s0["stamp"],
+                      **{k: c1[k] - c0[k] for k in c0})
 
 
 class CpuMeter:
