@@ -132,7 +132,7 @@ class Run:
     hop2: list[float]
     end_to_end: list[float]
     floor: list[float]
-    decode: list[float]
+    decode: dict[int, list[float]]  # CPU seconds of decoding one frame, by cv2.imdecode flag
     driving: int              # measured commands that drove (linear > 0), not held
     jpeg_kib: float
     tracker_p95_ms: float | None  # the tracker's own figure (its status), last <= 600 frames, warm-up included
@@ -151,11 +151,12 @@ def measure(frames: int, warmup: int, fps: float) -> Run:
         model, model_note = agent_model(tmp, THREADS_1)
         setup = 300  # frames for the tracker to calibrate on the first one and the agent to start driving
         jpegs, scans = scene(setup + warmup + frames, fps, tmp / "camera.yaml")
-        decode = []
+        decode = {cv2.IMREAD_COLOR: [], cv2.IMREAD_GRAYSCALE: []}
         for data in jpegs[:100]:
-            t = time.thread_time()
-            cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-            decode.append(time.thread_time() - t)
+            for flag, times in decode.items():
+                t = time.thread_time()
+                cv2.imdecode(np.frombuffer(data, np.uint8), flag)
+                times.append(time.thread_time() - t)
         session = open_session()
         probe = Probe(session, scans)
         echo = [sys.executable, str(Path(__file__).with_name("pipeline_probe.py"))]
@@ -187,7 +188,9 @@ def report(run: Run, frames: int, warmup: int, fps: float) -> str:
             ["hop 2: scan published -> cmd_vel received (agent)", *stats(run.hop2)],
             ["end to end: frame published -> cmd_vel received", *stats(run.end_to_end)],
             ["floor: empty Zenoh message round trip (2 processes)", *stats(run.floor)],
-            ["for reference: JPEG decode of one frame (CPU time, 1 thread, benchmark process)", *stats(run.decode)]]
+            ["for reference: JPEG decode of one frame to gray, as the tracker does (CPU time, 1 thread, benchmark "
+             "process)", *stats(run.decode[cv2.IMREAD_GRAYSCALE])],
+            ["for reference: the same to BGR, as the tracker did before (same)", *stats(run.decode[cv2.IMREAD_COLOR])]]
     p95 = p95_ms(run.end_to_end)
     per_frame = {name: 1e3 * seconds / frames for name, seconds in run.cpu.items()}
     return "\n\n".join([
@@ -201,8 +204,9 @@ def report(run: Run, frames: int, warmup: int, fps: float) -> str:
         f"(1280 x 720, default camera, JPEG quality {JPEG_QUALITY}, median {run.jpeg_kib:.0f} KiB) at {fps:g} Hz, "
         "stamped with their capture time, the goal, and on each tracked pose the matching 360-beam scan. Times are "
         "taken on receipt in the benchmark process, nothing subtracted: each hop includes two Zenoh transfers, and "
-        "**the loopback timings include the JPEG decode in the tracker** (hop 1; a camera handing over raw frames "
-        f"would not need it). Median, p95 and p99 over {frames} frames after {warmup} warm-up frames; the floor is "
+        "**the loopback timings include the JPEG decode in the tracker** (hop 1; it decodes straight to gray, all it "
+        f"reads; a camera handing over raw frames would not need it). Median, p95 and p99 over {frames} frames "
+        f"after {warmup} warm-up frames; the floor is "
         f"measured in the same run, {len(run.floor)} pings at the same rate. Agent model: {run.model_note}.",
         table(["", "median (ms)", "p95 (ms)", "p99 (ms)", "n"], rows),
         f"Frames published {frames}, tracked poses received {len(run.hop1)}, commands received "

@@ -173,14 +173,14 @@ class FrameCount:
 
 
 def count_frames(statuses: list[dict], frames: list[float], poses: list[float], start: float, end: float) -> FrameCount:
-    """What became of the frames captured in [start, end] (stamps), bounded by the tracker statuses about the
-    last frame before ``start`` and the first frame at or after ``end``."""
+    """What became of the frames captured about [start, end] (stamps): those after the last frame before ``start``
+    that a tracker status is about, up to the first such frame at or after ``end`` (else the last one)."""
     stamped = sorted((s for s in statuses if isinstance(s.get("stamp"), (int, float))), key=lambda s: s["stamp"])
     before = [s for s in stamped if s["stamp"] < start]
-    after = [s for s in stamped if s["stamp"] >= end]
-    if not before or not after:
-        raise RuntimeError("no tracker status on both sides of the measured window")
-    s0, s1 = before[-1], after[0]
+    if not before or stamped[-1] is before[-1]:
+        raise RuntimeError("no tracker status before the measured window, or none after its start")
+    s0 = before[-1]
+    s1 = next((s for s in stamped if s["stamp"] >= end), stamped[-1])
     lo, hi = us(s0["stamp"]), us(s1["stamp"])
     published = {us(t) for t in frames if lo < us(t) <= hi}
     posed = published & {us(t) for t in poses}

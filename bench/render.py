@@ -1,8 +1,10 @@
 """Overhead renderer speed on one core: frames/s at 1280 x 720 and 1920 x 1080, effects off and all on.
 
 "All on" = two moving robots (motion blur), one partly occluded, sensor noise, gain and a shadow band.
-The target is >= 30 frames/s at 1280 x 720 with everything on. Figures are medians of several repeats;
-"on / off" is the all-on rate relative to the effects-off baseline measured in the same run.
+Targets, each computed from the measured rate: >= 30 frames/s at 1280 x 720 with everything on, and >= 30
+frames/s at 1920 x 1080 with the effects off, as ``arena demo`` renders stage 3's 4 m arena (the virtual camera
+renders without effects at its 30 Hz, 1080p for arenas of 3.9 m or more). Figures are medians of several
+repeats; "on / off" is the all-on rate relative to the effects-off baseline measured in the same run.
 
     .venv/bin/python bench/render.py [--frames 200] [--repeats 5] [--world stage2]
 """
@@ -10,6 +12,7 @@ The target is >= 30 frames/s at 1280 x 720 with everything on. Figures are media
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import time
@@ -24,8 +27,9 @@ from domain.camera import default_camera  # noqa: E402
 from domain.world import load_world  # noqa: E402
 from sim.render import OverheadRenderer, RenderOptions, RobotView, ShadowBand  # noqa: E402
 
-TARGET_FPS = 30.0
+TARGET_FPS = 30.0  # the virtual camera's rate
 RESOLUTIONS = [(1280, 720), (1920, 1080)]
+TARGET_EFFECTS = {(1280, 720): "on", (1920, 1080): "off"}  # which rate of each resolution must reach TARGET_FPS
 EFFECTS = RenderOptions(exposure=0.03, noise_sigma=3.0, gain=0.9, shadow=ShadowBand(width=0.5, darkness=0.4))
 
 
@@ -53,6 +57,7 @@ def main() -> None:
     parser.add_argument("--world", default="stage2")
     args = parser.parse_args()
     cv2.setNumThreads(1)
+    load = os.getloadavg()[0]
     world = load_world(args.world)
     rows = []
     for width, height in RESOLUTIONS:
@@ -63,16 +68,21 @@ def main() -> None:
             renderer = OverheadRenderer(world, cam, options=options, seed=0)
             build[name] = time.perf_counter() - start
             fps[name] = frames_per_second(renderer, robots(name == "on"), args.frames, args.repeats)
-        ok = "yes" if (width, height) != (1280, 720) or fps["on"] >= TARGET_FPS else "NO"
+        which = TARGET_EFFECTS[(width, height)]
+        target = f"effects {which} >= {TARGET_FPS:.0f} fps: {'yes' if fps[which] >= TARGET_FPS else 'NO'}"
         rows.append([f"{width} x {height}", f"{fps['off']:.0f}", f"{fps['on']:.0f}", f"{fps['on'] / fps['off']:.2f}",
-                     f"{build['on']:.2f}", ok])
+                     f"{build['on']:.2f}", target])
         print(f"{width}x{height}: off {fps['off']:.0f} fps, on {fps['on']:.0f} fps, static build {build['on']:.2f} s")
     command = f".venv/bin/python bench/render.py --frames {args.frames} --repeats {args.repeats} --world {args.world}"
     body = "\n\n".join([
         "## Overhead renderer (`sim/render.py`)",
         f"Frames/s on one core (`cv2.setNumThreads(1)`), world `{args.world}`, two robots, median of "
-        f"{args.repeats} runs of {args.frames} frames. *On*: motion blur, occlusion, noise sigma 3, gain 0.9, "
-        f"shadow band. Target: >= {TARGET_FPS:.0f} frames/s at 1280 x 720 with all effects on.",
+        f"{args.repeats} runs of {args.frames} frames, rendering only (the virtual camera's JPEG encoding is not "
+        f"in it). *On*: motion blur, occlusion, noise sigma 3, gain 0.9, shadow band; *on / off* compares the two "
+        f"rates of one run. Targets, computed from the measured rates: >= {TARGET_FPS:.0f} frames/s at 1280 x 720 "
+        f"with all effects on; at 1920 x 1080 >= {TARGET_FPS:.0f} frames/s with the effects off, what `arena demo` "
+        f"renders for stage 3's 4 m arena (its virtual camera renders without effects, at 1080p for arenas of "
+        f"3.9 m or more). Load average at the start: {load:.2f} on {os.cpu_count()} cores shared with other work.",
         table(["resolution", "effects off (fps)", "all on (fps)", "on / off", "static build (s)", "meets target"],
               rows),
         f"Command: `{command}`",
