@@ -77,10 +77,11 @@ class Listener:
             self._cmds.append((time.time(), twist))
 
     def _on_decision(self, _key, record: dict) -> None:
-        """Paired with the newest cmd_vel that carried its twist (the agent sends the cmd_vel first)."""
+        """Paired with the oldest unpaired cmd_vel that carried its twist: the agent sends each cmd_vel before its
+        decision, from one session, so they arrive in that order (one not heard is skipped)."""
         twist = (record.get("linear"), record.get("angular"))
         with self.lock:
-            match = next((i for i in range(len(self._cmds) - 1, -1, -1) if self._cmds[i][1] == twist), None)
+            match = next((i for i, (_, sent) in enumerate(self._cmds) if sent == twist), None)
             arrival = self._cmds[match][0] if match is not None else None
             if match is not None:
                 for _ in range(match + 1):
@@ -146,6 +147,7 @@ class Deployed:
     scan_in_agent: list[float]     # scan's arrival at the agent -> its cmd_vel sent
     scan_age: list[float]          # scan's stamp -> cmd_vel sent
     pose_age: list[float]          # capture stamp of the pose decided on -> cmd_vel sent
+    pose_behind: list[float]       # capture stamp of that pose -> the scan's stamp
     frame_to_cmd: list[float]      # capture stamp of that pose's frame -> cmd_vel received (the benchmark)
     pose_transit: list[float]      # that pose's capture -> its tracked_pose received by the benchmark
     pose_wait: list[float]         # that tracked_pose received -> cmd_vel sent
@@ -206,7 +208,7 @@ def analyse(heard: Listener, start: float, end: float) -> Deployed:
     pose_arrival = {us(stamp): received for stamp, received in heard.poses}
     pose_stamps = sorted(heard.poses)
     frames = {us(t) for t in heard.frames}
-    run = Deployed([], [], [], [], [], [], [], 0, 0, 0)
+    run = Deployed([], [], [], [], [], [], [], [], 0, 0, 0)
     for record, cmd_arrival in heard.decisions:
         sent = record["t"]
         if not start <= sent <= end:
@@ -218,6 +220,7 @@ def analyse(heard: Listener, start: float, end: float) -> Deployed:
         run.scan_in_agent.append(record["latency_ms"] / 1e3)
         run.scan_age.append(sent - scan)
         run.pose_age.append(sent - pose)
+        run.pose_behind.append(scan - pose)
         if cmd_arrival is None:
             run.unpaired += 1
         else:
@@ -245,6 +248,7 @@ def report(run: Deployed, seconds: float, settle: float) -> str:
     rows = [["scan arrived at the agent -> cmd_vel sent", *stats(run.scan_in_agent)],
             ["scan's stamp -> cmd_vel sent: the scan's age", *stats(run.scan_age)],
             ["frame captured -> cmd_vel sent: the age of the pose decided on", *stats(run.pose_age)],
+            ["... of it: frame captured -> the scan's stamp (how much older the pose is)", *stats(run.pose_behind)],
             ["... of it: frame captured -> its tracked_pose received", *stats(run.pose_transit)],
             ["... of it: tracked_pose received -> cmd_vel sent (the pose waits for a scan)", *stats(run.pose_wait)],
             ["frame captured -> cmd_vel received (the benchmark, where the robot hears it)", *stats(run.frame_to_cmd)],
@@ -275,7 +279,13 @@ def report(run: Deployed, seconds: float, settle: float) -> str:
         f"Frames: {run.frames.describe()} The scan and a frame leave on the same physics tick (the camera renders "
         f"after the scan is sent), so the agent decides on the previous frame's pose: {run.same_tick} of {n} "
         f"decisions had a frame of their scan's tick not yet tracked; {run.newer_pose} were made on a pose while a "
-        f"newer one had arrived here more than 1 ms before the send; {run.unpaired} cmd_vel not heard.",
+        f"newer one had arrived here more than 1 ms before the send; for {run.unpaired} the benchmark heard no "
+        f"cmd_vel to pair. Where the pose's age goes: its frame is one camera period ({1e3 / FPS:.1f} ms) older than "
+        f"the scan (row frame captured -> the scan's stamp; two periods where the previous frame was dropped or not "
+        f"yet tracked), and the rest is the scan's age, of which the agent's own part is the first row and the "
+        f"virtual robot's tick -> scan out plus one transfer the clock check row. The frame's path (render, JPEG, "
+        f"tracker) is shorter than a period and does not enter it, so here the pose target comes down to the scan's "
+        f"age p95 <= {POSE_MARGIN_MS:g} ms.",
         f"CPU over the window (user + system, share of one core): {cpu}. Load average at the start: "
         f"{run.load:.2f} on {os.cpu_count()} cores shared with other work.",
         "Targets: " + "; ".join(verdicts) + ".",
