@@ -206,19 +206,20 @@ class AgentNode:
             self._cmd.put(codecs.encode_twist(linear, angular))
             sent = time.time()
             self.latency_ms = (time.monotonic() - since) * 1e3
-            self._say_decided(decision, linear, angular, sent, trigger)
+            self._say_decided(decision, linear, angular, sent, trigger, self.latency_ms)
             changed = decision.state != self.last.state or decision.reason != self.last.reason
             self.last, self.last_decided = decision, time.monotonic()
             self.commands += 1
             if announce or changed or time.monotonic() - self.last_status >= STATUS_PERIOD:
                 self._publish_status()
 
-    def _say_decided(self, decision: Decision, linear: float, angular: float, sent: float, trigger: str) -> None:
+    def _say_decided(self, decision: Decision, linear: float, angular: float, sent: float, trigger: str,
+                     latency_ms: float | None) -> None:
         """The ``arena/NS/agent/decision`` record of the command just sent (under ``_lock``)."""
         self._decision.put(json.dumps({
             "t": sent, "trigger": trigger, "linear": linear, "angular": angular, "state": decision.state,
             "reason": decision.reason, "pose_stamp": decision.pose_stamp, "scan_stamp": decision.scan_stamp,
-            "latency_ms": None if self.latency_ms is None else round(self.latency_ms, 3)}))
+            "latency_ms": None if latency_ms is None else round(latency_ms, 3)}))
 
     def tick(self) -> None:
         """Watchdog: without fresh scans nobody calls :meth:`_act`; re-decide (and so stop) from here."""
@@ -257,7 +258,7 @@ class AgentNode:
         with self._lock:
             self._cmd.put(codecs.encode_twist(0.0, 0.0))
             self.last = Decision(0.0, 0.0, "holding", "stopped")
-            self._say_decided(self.last, 0.0, 0.0, time.time(), "shutdown")
+            self._say_decided(self.last, 0.0, 0.0, time.time(), "shutdown", None)
             self._publish_status()
         self._alive.undeclare()
 

@@ -212,7 +212,7 @@ def test_zenoh_frames_carry_their_stamps_and_bad_messages_are_counted(zenoh_port
 
 
 def test_a_gray_zenoh_source_hands_out_the_jpegs_luma(zenoh_ports):
-    """What the live tracker reads: one channel, the JPEG's own gray, at a third of the cost of BGR."""
+    """What the live tracker reads: one channel, the JPEG's own gray, at half the cost of BGR or less."""
     from wire import codecs, keys
     from wire.session import open_session
 

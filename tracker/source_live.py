@@ -147,8 +147,8 @@ class ZenohSource(FrameSource):
 
     The Zenoh callback only stores the newest payload; JPEG decoding happens in :meth:`read`, so frames the
     consumer never takes cost nothing. Malformed messages are counted by the subscriber. ``gray``: decode straight
-    to one channel (H, W): the JPEG's luma as it is, without upsampling the chroma and converting it to BGR, about
-    a third of the CPU time (``bench/pipeline.py``); the tracker works on gray only."""
+    to one channel (H, W): the JPEG's luma as it is, without upsampling the chroma and converting it to BGR, half
+    the CPU time or less (``bench/pipeline.py`` measures both); the tracker works on gray only."""
 
     kind = "zenoh"
     live = True

@@ -204,7 +204,7 @@ def open_source(spec: str, *, size: tuple[int, int] | None = None, fps: float | 
     ``fps``: the rate of an image sequence (default 30), a video without one, or asked of a camera.
     ``zenoh_options`` / ``session``: how a ``zenoh`` source joins the network (a given session stays open).
     ``topic``: the image topic of a recording (default: its only image topic); refused for other sources.
-    ``gray``: a ``zenoh`` source decodes its JPEG frames straight to gray (H, W), a third of the cost of BGR, for a
+    ``gray``: a ``zenoh`` source decodes its JPEG frames straight to gray (H, W), half the cost of BGR or less, for a
     consumer that works on gray only (the live tracker); the other sources hand out BGR whatever it says.
     """
     from tracker import source_files, source_live, source_rosbag

@@ -82,8 +82,8 @@ def agent_decision(ns: str = "") -> str:
     """JSON, one per ``cmd_vel`` the live agent sends, right after it: what it sent (``linear``, ``angular``,
     ``state``, ``reason``), why it decided then (``trigger``: scan, watchdog, control, select, return, pose,
     tracker lost, stall, shutdown), the stamps of the pose and the scan it decided on (``pose_stamp``, ``scan_stamp``; null
-    when it held none), when it sent it (``t``, epoch seconds) and ``latency_ms`` (the last command's time from its
-    trigger's arrival to the send). On one host every process reads the same CLOCK_REALTIME, so ``t - pose_stamp`` is the age of
+    when it held none), when it sent it (``t``, epoch seconds) and ``latency_ms`` (from its trigger's arrival to the send; null
+    for the shutdown's zero Twist). On one host every process reads the same CLOCK_REALTIME, so ``t - pose_stamp`` is the age of
     the pose the robot is driven on."""
     return _own(ns, "agent", "decision")
 
