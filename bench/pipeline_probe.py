@@ -169,7 +169,8 @@ class FrameCount:
                 f"{self.without_pose} without a pose: {self.dropped} dropped unread by the tracker because a newer "
                 f"frame had arrived (its latest-only queue), {self.lost} with the robot lost, {self.unreadable} "
                 f"unreadable, {self.unexplained} unexplained (the tracker's counters and the frames seen differ "
-                f"by this much at the window's edges). The pipeline ran on {self.processed}.")
+                f"by this much at the window's edges). The pipeline ran on {self.processed}. Out of view is no cause "
+                f"here: the default camera's image holds the whole arena (`domain.camera.default_camera`).")
 
 
 def count_frames(statuses: list[dict], frames: list[float], poses: list[float], start: float, end: float) -> FrameCount:
