@@ -104,6 +104,7 @@ class Pipeline:
     def start_fleet(self, world: str, robots: Sequence[RobotSpec]) -> None:
         """Several virtual robots in ``world`` (parts ``robot NS``), one overhead camera rendering them all
         from their ground truth (``camera``) and one tracker following every marker (``tracker``)."""
+        self.world = world  # the agents started next refuse goals outside its bounds
         camera = self.data_dir / f"camera-{Path(world).stem}.yaml"
         for r in robots:
             spawn = () if r.spawn is None else ("--spawn=" + ",".join(f"{v:g}" for v in r.spawn),)

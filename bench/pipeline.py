@@ -25,6 +25,7 @@ spend per frame (psutil) is added as the figure that does not depend on what els
 give no pose are counted by cause from the tracker's own counters (:func:`bench.pipeline_probe.count_frames`).
 
     .venv/bin/python bench/pipeline.py [--mode both] [--frames 300] [--warmup 30] [--fps 30] [--seconds 60]
+                                       [--settle 5] [--camera robot,own]
 """
 
 from __future__ import annotations
@@ -233,15 +234,22 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=60.0, help="deployed: measured seconds (default 60)")
     ap.add_argument("--settle", type=float, default=5.0,
                     help="deployed: seconds of driving before the measurement (default 5)")
+    ap.add_argument("--camera", default="robot,own",
+                    help="deployed: which cameras, comma-separated: robot (in the robot's process, as arena demo runs "
+                         "one robot), own (arena sim camera, its own process) (default robot,own)")
     args = ap.parse_args()
     if args.frames < 1 or args.warmup < 0 or not args.fps > 0 or not args.seconds > 0 or args.settle < 0:
         ap.error("--frames >= 1, --warmup >= 0, --fps > 0, --seconds > 0 and --settle >= 0 please")
+    cameras = [c for c in args.camera.split(",") if c]
+    if not cameras or any(c not in pipeline_deployed.CAMERAS for c in cameras):
+        ap.error(f"--camera: one or more of {', '.join(pipeline_deployed.CAMERAS)}, comma-separated")
     if args.mode in ("hop", "both"):
         body = report(measure(args.frames, args.warmup, args.fps), args.frames, args.warmup, args.fps)
         print(body)
         write_section("pipeline", body)
     if args.mode in ("deployed", "both"):
-        body = pipeline_deployed.report(pipeline_deployed.measure(args.seconds, args.settle), args.seconds, args.settle)
+        runs = {camera: pipeline_deployed.measure(args.seconds, args.settle, camera) for camera in cameras}
+        body = pipeline_deployed.report(runs, args.seconds, args.settle)
         print(body)
         write_section("pipeline-deployed", body)
     return 0

@@ -1,12 +1,13 @@
 """The control loop as deployed, for ``bench/pipeline.py --mode deployed``: what the robot feels.
 
-The parts run as ``arena demo`` starts them (:meth:`arena.pipeline.Pipeline.start_scene` and ``start_agent``):
-``arena sim robot --camera`` (the virtual robot: physics and odometry at 30 Hz, the 360-beam scan at 5 Hz, and the
-overhead camera rendering its true pose into 1280 x 720 JPEG frames at 30 Hz on the same ticks), ``arena tracker
-run --source zenoh`` on those frames and ``arena agent run --pose tracker`` with the shipped model, on an embedded
-Zenoh mesh on loopback. The benchmark only listens (:class:`Listener`) and plays the evaluation service's part of
-giving goals: the world's evaluation goals in turn, the next when one is reached, after a reset to the spawn when
-the robot collided. What it measures comes from the agent's ``arena/NS/agent/decision`` (send time, stamps of the
+The parts run as ``arena demo`` starts them (:class:`arena.pipeline.Pipeline`): the virtual robot (physics and
+odometry at 30 Hz, the 360-beam scan at 5 Hz), the overhead camera rendering its true pose into 1280 x 720 JPEG
+frames at 30 Hz, ``arena tracker run --source zenoh`` on those frames and ``arena agent run --pose tracker`` with
+the shipped model, on an embedded Zenoh mesh on loopback. The camera is either the robot's own (``arena sim robot
+--camera``, ``start_scene``: frames on the robot's physics ticks, as ``arena demo`` runs one robot) or its own
+process (``arena sim camera``, ``start_fleet``: its own clock phase, as several robots share one camera). The
+benchmark only listens (:class:`Listener`) and plays the evaluation service's part of giving goals: the world's
+evaluation goals in turn, the next when one is reached, after a reset to the spawn when the robot collided. What it measures comes from the agent's ``arena/NS/agent/decision`` (send time, stamps of the
 pose and scan decided on, time from the scan's arrival to the send) and the stamps of what it hears itself; every
 process on one host reads the same CLOCK_REALTIME, so stamps of one process and send times of another compare.
 """
@@ -25,7 +26,7 @@ from collections import Counter, deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from arena.pipeline import Pipeline
+from arena.pipeline import Pipeline, RobotSpec
 from bench.pipeline_probe import NS, CpuMeter, FrameCount, count_frames, p95_ms, stats, us
 from bench.report import table
 from domain.world import load_world
@@ -165,14 +166,23 @@ class Deployed:
     load: float = 0.0
 
 
-def measure(seconds: float, warmup: float) -> Deployed:
-    """Start the parts, drive for ``warmup`` s after the agent first drives, then measure ``seconds`` s."""
+CAMERAS = {"robot": "the camera in the robot's process", "own": "the camera as its own process"}
+
+
+def measure(seconds: float, warmup: float, camera: str = "robot") -> Deployed:
+    """Start the parts, drive for ``warmup`` s after the agent first drives, then measure ``seconds`` s.
+    ``camera``: ``robot`` renders in the robot's process on its physics ticks (``arena sim robot --camera``, as
+    ``arena demo`` runs one robot); ``own`` is ``arena sim camera``, its own process and clock phase, rendering the
+    robot's truth from ``arena/NS/sim/truth`` (as several robots share one camera)."""
     os.environ["ARENA_ZENOH_PORT"] = str(random.randrange(40000, 50000, 20))  # a mesh of this run's own
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="bench-deployed-") as tmp, Pipeline(data_dir=Path(tmp)) as pipe:
         session = open_session()
         listener = Listener(session)
-        pipe.start_scene(WORLD)
+        if camera == "robot":
+            pipe.start_scene(WORLD)
+        else:
+            pipe.start_fleet(WORLD, [RobotSpec(NS, 0)])
         pipe.start_agent(MODEL, pose="tracker")
         goals = Goals(session, listener)
         deadline = time.monotonic() + 60
@@ -182,7 +192,7 @@ def measure(seconds: float, warmup: float) -> Deployed:
             pipe.check_alive()
             goals.follow()
             time.sleep(0.05)
-        cpu = CpuMeter([pipe.live[name] for name in ("robot", "tracker", "agent")])
+        cpu = CpuMeter([child for name, child in pipe.live.items() if name != "serve"])
         end_warmup = time.time() + warmup
         while time.time() < end_warmup:
             goals.follow()
@@ -242,52 +252,67 @@ SCAN_TARGET_MS = 5.0  # scan -> cmd_vel, p95
 POSE_MARGIN_MS = 10.0  # the pose's age when cmd_vel leaves, p95: one camera period + this
 
 
-def report(run: Deployed, seconds: float, settle: float) -> str:
+def verdicts(run: Deployed) -> str:
     pose_target = 1e3 / FPS + POSE_MARGIN_MS
     scan_p95, pose_p95 = p95_ms(run.scan_in_agent), p95_ms(run.pose_age)
-    rows = [["scan arrived at the agent -> cmd_vel sent", *stats(run.scan_in_agent)],
-            ["scan's stamp -> cmd_vel sent: the scan's age", *stats(run.scan_age)],
-            ["frame captured -> cmd_vel sent: the age of the pose decided on", *stats(run.pose_age)],
-            ["... of it: frame captured -> the scan's stamp (how much older the pose is)", *stats(run.pose_behind)],
-            ["... of it: frame captured -> its tracked_pose received", *stats(run.pose_transit)],
-            ["... of it: tracked_pose received -> cmd_vel sent (the pose waits for a scan)", *stats(run.pose_wait)],
-            ["frame captured -> cmd_vel received (the benchmark, where the robot hears it)", *stats(run.frame_to_cmd)],
-            ["clock check: scan's stamp -> scan received by the benchmark", *stats(run.scan_pickup)]]
-    commands = ", ".join(f"{n} {trigger} ({state})" for (trigger, state), n in sorted(run.by_trigger.items()))
-    cpu = ", ".join(f"{name} {100 * used / run.seconds:.0f} %" for name, used in run.cpu.items())
-    n = len(run.pose_age)
-    verdicts = [
-        f"scan -> cmd_vel p95 {scan_p95:.2f} ms, target <= {SCAN_TARGET_MS:g} ms: "
-        f"{'met' if scan_p95 <= SCAN_TARGET_MS else 'NOT met'}",
-        f"the pose's age when cmd_vel leaves p95 {pose_p95:.2f} ms, target <= one camera period + "
-        f"{POSE_MARGIN_MS:g} ms = {pose_target:.1f} ms: {'met' if pose_p95 <= pose_target else 'NOT met'}"]
+    return (f"scan -> cmd_vel p95 {scan_p95:.2f} ms, target <= {SCAN_TARGET_MS:g} ms: "
+            f"{'met' if scan_p95 <= SCAN_TARGET_MS else 'NOT met'}; the pose's age when cmd_vel leaves p95 "
+            f"{pose_p95:.2f} ms, target <= one camera period + {POSE_MARGIN_MS:g} ms = {pose_target:.1f} ms: "
+            f"{'met' if pose_p95 <= pose_target else 'NOT met'}")
+
+
+def report(runs: dict[str, Deployed], seconds: float, settle: float) -> str:
+    """``runs``: by camera (:data:`CAMERAS`), in the order they ran."""
+    rows = [("scan arrived at the agent -> cmd_vel sent", "scan_in_agent"),
+            ("scan's stamp -> cmd_vel sent: the scan's age", "scan_age"),
+            ("frame captured -> cmd_vel sent: the age of the pose decided on", "pose_age"),
+            ("... of it: frame captured -> the scan's stamp (how much older the pose is)", "pose_behind"),
+            ("... of it: frame captured -> its tracked_pose received", "pose_transit"),
+            ("... of it: tracked_pose received -> cmd_vel sent (the pose waits for a scan)", "pose_wait"),
+            ("frame captured -> cmd_vel received (the benchmark, where the robot hears it)", "frame_to_cmd"),
+            ("clock check: scan's stamp -> scan received by the benchmark", "scan_pickup")]
+    headers = [""] + [f"{camera}: {what}" for camera in runs for what in ("median (ms)", "p95 (ms)", "p99 (ms)", "n")]
+    cells = [[label, *(c for run in runs.values() for c in stats(getattr(run, name)))] for label, name in rows]
+    parts = []
+    for camera, run in runs.items():
+        commands = ", ".join(f"{n} {trigger} ({state})" for (trigger, state), n in sorted(run.by_trigger.items()))
+        cpu = ", ".join(f"{name} {100 * used / run.seconds:.0f} %" for name, used in run.cpu.items())
+        parts.append(
+            f"**{camera}** ({CAMERAS[camera]}; load average {run.load:.2f} at its start on {os.cpu_count()} cores "
+            f"shared with other work): {len(run.pose_age)} commands sent on a scan while driving in "
+            f"{run.seconds:.0f} s, {run.goals_reached} goals reached, {run.resets} resets after a collision; every "
+            f"command in the window: {commands}. Frames: {run.frames.describe()} {run.same_tick} decisions had a "
+            f"frame of their scan's own tick not yet tracked, {run.newer_pose} were made on a pose while a newer one "
+            f"had arrived here more than 1 ms before the send, for {run.unpaired} the benchmark heard no cmd_vel to "
+            f"pair. CPU over the window (user + system, share of one core): {cpu}. Targets: {verdicts(run)}.")
+    period = 1e3 / FPS
+    cameras = ",".join(runs)
     return "\n\n".join([
         "## The control loop as deployed, on loopback (`bench/pipeline.py --mode deployed`)",
-        f"What the robot feels. The parts run as `arena demo` starts them: `arena sim robot --camera` (the virtual "
-        f"robot in {WORLD}: physics and odometry at 30 Hz, the 360-beam scan at 5 Hz, and the overhead camera "
-        f"rendering the true pose at {FPS:g} Hz on the same physics ticks, 1280 x 720 JPEG quality 90, median "
-        f"{run.jpeg_kib:.0f} KiB), `arena tracker run --source zenoh` and `arena agent run --pose tracker` with the "
-        f"shipped `{MODEL}`, on an embedded Zenoh mesh on loopback. The benchmark only listens, and gives goals as "
-        f"the evaluation service would: the world's evaluation goals in turn ({run.goals_reached} reached in the "
-        f"window; {run.resets} resets to the spawn after a collision). Per cmd_vel the agent says on "
-        f"`arena/NS/agent/decision` when it sent it and the stamps of the pose (its frame's capture time) and the "
-        f"scan it decided on; all processes share the host's CLOCK_REALTIME, so those compare directly (the clock "
-        f"check row: a scan's stamp to its arrival here, the robot's lidar simulation and one transfer). Figures "
-        f"over the {n} commands the agent sent on a scan while driving in {run.seconds:.0f} s, after {settle:g} s of "
-        f"driving; every command in the window: {commands}.",
-        table(["", "median (ms)", "p95 (ms)", "p99 (ms)", "n"], rows),
-        f"Frames: {run.frames.describe()} The scan and a frame leave on the same physics tick (the camera renders "
-        f"after the scan is sent), so the agent decides on the previous frame's pose: {run.same_tick} of {n} "
-        f"decisions had a frame of their scan's tick not yet tracked; {run.newer_pose} were made on a pose while a "
-        f"newer one had arrived here more than 1 ms before the send; for {run.unpaired} the benchmark heard no "
-        f"cmd_vel to pair. Where the pose's age goes: its frame is one camera period ({1e3 / FPS:.1f} ms) older than "
-        f"the scan (row frame captured -> the scan's stamp; two periods where the previous frame was dropped or not "
-        f"yet tracked), and the rest is the scan's age, of which the agent's own part is the first row and the "
-        f"virtual robot's tick -> scan out plus one transfer the clock check row. The frame's path (render, JPEG, "
-        f"tracker) is shorter than a period and does not enter it, so here the pose target comes down to the scan's "
-        f"age p95 <= {POSE_MARGIN_MS:g} ms.",
-        f"CPU over the window (user + system, share of one core): {cpu}. Load average at the start: "
-        f"{run.load:.2f} on {os.cpu_count()} cores shared with other work.",
-        "Targets: " + "; ".join(verdicts) + ".",
-        f"Command: `.venv/bin/python bench/pipeline.py --mode deployed --seconds {seconds:g} --settle {settle:g}`",
+        f"What the robot feels. The parts run as `arena demo` starts them: the virtual robot in {WORLD} (`arena sim "
+        f"robot`: physics and odometry at 30 Hz, the 360-beam scan at 5 Hz), the overhead camera rendering its true "
+        f"pose at {FPS:g} Hz (1280 x 720, JPEG quality 90, median {next(iter(runs.values())).jpeg_kib:.0f} KiB), "
+        f"`arena tracker run --source zenoh` and `arena agent run --pose tracker` with the shipped `{MODEL}`, on an "
+        f"embedded Zenoh mesh on loopback. Two cameras are compared: *robot*, `arena sim robot --camera` as `arena "
+        f"demo` runs one robot, renders on the robot's physics ticks, just after the scan of a scan tick is sent; "
+        f"*own*, `arena sim camera` (as several robots share one camera), renders the truth from "
+        f"`arena/NS/sim/truth` on its own clock phase, as a lab camera runs on its own clock. The benchmark only "
+        f"listens, and gives goals as the evaluation service would: the world's evaluation goals in turn, after a "
+        f"reset to the spawn when the robot collided. Per cmd_vel the agent says on `arena/NS/agent/decision` when "
+        f"it sent it and the stamps of the pose (its frame's capture time) and the scan it decided on; all processes "
+        f"share the host's CLOCK_REALTIME, so those compare directly (clock check row: a scan's stamp to its "
+        f"arrival here: the virtual robot's tick -> scan out and one transfer). Figures over the commands the agent "
+        f"sent on a scan while driving, {seconds:g} s each after {settle:g} s of driving.",
+        table(headers, cells),
+        *parts,
+        f"Where the pose's age goes. With the *robot* camera the pose's frame is one camera period ({period:.1f} ms) "
+        f"older than the scan (row frame captured -> the scan's stamp; two periods where the previous frame was "
+        f"dropped or not yet tracked), as the frame of the scan's own tick is rendered after it; the rest is the "
+        f"scan's age, of which the agent's own part is the first row and the virtual robot's the clock check row. "
+        f"The frame's path (render, JPEG, tracker) is shorter than a period and does not enter it, so there the "
+        f"pose target comes down to the scan's age p95 <= {POSE_MARGIN_MS:g} ms. With its *own* camera the phase "
+        f"between frame and scan varies, so the pose is 0 to one period older than the scan, plus the frame's "
+        f"path where the newest frame was still in the tracker.",
+        f"Command: `.venv/bin/python bench/pipeline.py --mode deployed --camera {cameras} --seconds {seconds:g} "
+        f"--settle {settle:g}`",
     ])
