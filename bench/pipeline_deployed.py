@@ -7,9 +7,10 @@ the shipped model, on an embedded Zenoh mesh on loopback. The camera is either t
 --camera``, ``start_scene``: frames on the robot's physics ticks, as ``arena demo`` runs one robot) or its own
 process (``arena sim camera``, ``start_fleet``: its own clock phase, as several robots share one camera). The
 benchmark only listens (:class:`Listener`) and plays the evaluation service's part of giving goals: the world's
-evaluation goals in turn, the next when one is reached, after a reset to the spawn when the robot collided. What it measures comes from the agent's ``arena/NS/agent/decision`` (send time, stamps of the
-pose and scan decided on, time from the scan's arrival to the send) and the stamps of what it hears itself; every
-process on one host reads the same CLOCK_REALTIME, so stamps of one process and send times of another compare.
+evaluation goals in turn, the next when one is reached, after a reset to the spawn when the robot collided. What it
+measures comes from the agent's ``arena/NS/agent/decision`` (send time, stamps of the pose and scan decided on, time
+from the scan's arrival to the send) and the stamps of what it hears itself; every process on one host reads the
+same CLOCK_REALTIME, so stamps of one process and send times of another compare.
 """
 
 from __future__ import annotations
