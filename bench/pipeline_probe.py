@@ -167,7 +167,8 @@ class FrameCount:
         return (f"{self.published} frames captured in {self.seconds:.1f} s, {self.posed} gave a pose "
                 f"({self.coasting} of them coasting: marker not measured, the predicted pose published); "
                 f"{self.without_pose} without a pose: {self.dropped} dropped unread by the tracker because a newer "
-                f"frame had arrived (its latest-only queue), {self.lost} with the robot lost, {self.unreadable} "
+                f"frame had arrived (its latest-only queue), {self.lost} with the robot lost (its marker not measured for "
+                f"longer than the filter coasts), {self.unreadable} "
                 f"unreadable, {self.unexplained} unexplained (the tracker's counters and the frames seen differ "
                 f"by this much at the window's edges). The pipeline ran on {self.processed}. Out of view is no cause "
                 f"here: the default camera's image holds the whole arena (`domain.camera.default_camera`).")
