@@ -311,9 +311,11 @@ def report(runs: dict[str, Deployed], seconds: float, settle: float) -> str:
         f"dropped or not yet tracked), as the frame of the scan's own tick is rendered after it; the rest is the "
         f"scan's age, of which the agent's own part is the first row and the virtual robot's the clock check row. "
         f"The frame's path (render, JPEG, tracker) is shorter than a period and does not enter it, so there the "
-        f"pose target comes down to the scan's age p95 <= {POSE_MARGIN_MS:g} ms. With its *own* camera the phase "
-        f"between frame and scan varies, so the pose is 0 to one period older than the scan, plus the frame's "
-        f"path where the newest frame was still in the tracker.",
+        f"pose target comes down to the scan's age p95 <= {POSE_MARGIN_MS:g} ms; and the robot renders and JPEG-encodes "
+        f"that frame just as the agent decides on the scan, on the same 2 cores as the tracker, so the agent's own "
+        f"time (first row) is longer there. With its *own* camera the offset of the frames to the scans is set by "
+        f"when the two processes started and stays for the run (row frame captured -> the scan's stamp), anywhere "
+        f"from 0 to one period: one run samples one offset, where a lab camera's clock drifts through all of them.",
         f"Command: `.venv/bin/python bench/pipeline.py --mode deployed --camera {cameras} --seconds {seconds:g} "
         f"--settle {settle:g}`",
     ])
