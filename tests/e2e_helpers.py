@@ -31,9 +31,12 @@ def start_next_trial(pipe: Pipeline, session_id: int, timeout: float = 60.0) -> 
 
 
 def finished_trials(pipe: Pipeline, session_id: int) -> list[dict] | None:
-    """The session's trials once its plan is complete and none is running; None before."""
+    """The session's trials once its plan is complete and none is running; None before. The session is read
+    first: its ``next_slot`` is null while the last slot runs, and trials read before it could miss a trial the
+    service started in between (a session judged finished one trial short)."""
+    planned_out = pipe.api.get(f"/api/sessions/{session_id}")["next_slot"] is None
     trials = pipe.api.get(f"/api/sessions/{session_id}/trials")
-    if pipe.api.get(f"/api/sessions/{session_id}")["next_slot"] is None and all(t["outcome"] for t in trials):
+    if planned_out and all(t["outcome"] for t in trials):
         return trials
     return None
 
